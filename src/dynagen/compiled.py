@@ -13,10 +13,17 @@ a C compiler the plain CasADi functions are returned with a warning.
 ``BufferedFunction`` calls a function through ``Function.buffer()`` with
 preallocated arrays: no conversion on the way in or out, which is what makes
 a single call cost well under a microsecond.
+
+``compile_batch`` is the fast path for many states at once: it compiles one
+function together with a small C loop over a batch, split across threads
+with OpenMP, and returns a :class:`BatchFunction` that takes ``(..., n)``
+arrays like the numpy backend, with no copies on the way in.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import hashlib
 import json
 import os
@@ -34,6 +41,7 @@ import numpy as np
 
 __all__ = [
     "CompilerMissingWarning",
+    "OpenMPMissingWarning",
     "StaleLibraryError",
     "ForeignLibraryError",
     "cache_dir",
@@ -41,13 +49,24 @@ __all__ = [
     "compile_functions",
     "load_library",
     "BufferedFunction",
+    "openmp_flags",
+    "compile_batch",
+    "BatchFunction",
 ]
 
-CFLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno")
+# CasADi's helpers (casadi_sq, ...) are global functions; in a -fPIC library each call to one goes through
+# the PLT and cannot be inlined unless the symbol is hidden (37 such calls in the Delta forward dynamics, a
+# fifth of its time). CASADI_SYMBOL_EXPORT keeps the entry points casadi.external needs visible once
+# GCC_HASCLASSVISIBILITY is defined. Neither flag changes a single floating-point operation.
+CFLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fvisibility=hidden", "-DGCC_HASCLASSVISIBILITY")
 
 
 class CompilerMissingWarning(UserWarning):
     """No C compiler: the plain CasADi (virtual machine) functions are used instead."""
+
+
+class OpenMPMissingWarning(UserWarning):
+    """The C compiler cannot build OpenMP code: a batch runs on one thread."""
 
 
 class StaleLibraryError(RuntimeError):
@@ -116,6 +135,12 @@ def load_library(so_path: Path, source_hash: str, names) -> dict:
     ForeignLibraryError
         If it was built for another machine, platform, Python or CasADi version.
     """
+    _check_library(so_path, source_hash, names)
+    return {n: casadi.external(n, str(so_path)) for n in names}
+
+
+def _check_library(so_path, source_hash: str, names) -> None:
+    """The checks of :func:`load_library`, for loaders other than ``casadi.external``."""
     so_path = Path(so_path)
     meta_path = so_path.with_suffix(".json")
     if not meta_path.exists():
@@ -132,7 +157,6 @@ def load_library(so_path: Path, source_hash: str, names) -> dict:
     missing = [n for n in names if n not in meta["functions"]]
     if missing:
         raise StaleLibraryError(f"{so_path.name} does not contain {missing}")
-    return {n: casadi.external(n, str(so_path)) for n in names}
 
 
 def compile_functions(functions, name: str, *, directory: Path | None = None, with_jacobians: bool = True,
@@ -166,8 +190,18 @@ def compile_functions(functions, name: str, *, directory: Path | None = None, wi
                       CompilerMissingWarning, stacklevel=2)
         return dict(zip(names, functions))
     source = _generate_c(functions, name, with_jacobians)
+    so, key = _build(source, name, names, CFLAGS, cc, directory, verbose)
+    return load_library(so, key, names)
+
+
+def _build(source: str, name: str, names, flags: tuple, cc: str, directory, verbose: bool):
+    """Compile ``source`` into ``<name>_<hash>.so`` unless that library exists; returns (path, hash).
+
+    The hash covers the source, the compiler and its version, every flag and the machine,
+    so a library built with other flags (e.g. without OpenMP) is never mistaken for this one.
+    """
     compiler = _compiler_version(cc)
-    key = hashlib.sha256("\0".join([source, compiler, " ".join(CFLAGS), json.dumps(_machine(), sort_keys=True)])
+    key = hashlib.sha256("\0".join([source, compiler, " ".join(flags), json.dumps(_machine(), sort_keys=True)])
                          .encode()).hexdigest()
     directory = Path(directory) if directory is not None else cache_dir()
     directory.mkdir(parents=True, exist_ok=True)
@@ -176,16 +210,26 @@ def compile_functions(functions, name: str, *, directory: Path | None = None, wi
         c_file = so.with_suffix(".c")
         c_file.write_text(source)
         tmp_so = so.with_name(f".{so.name}.{os.getpid()}.tmp")
-        cmd = [cc, *CFLAGS, "-o", str(tmp_so), str(c_file), "-lm"]
+        cmd = [cc, *flags, "-o", str(tmp_so), str(c_file), "-lm"]
         if verbose:
             print(" ".join(cmd), flush=True)
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             raise RuntimeError(f"compiling {c_file} failed:\n{res.stderr[-2000:]}")
         os.replace(tmp_so, so)
-        meta = _Meta(name, key, _machine(), compiler, CFLAGS, tuple(names))
+        meta = _Meta(name, key, _machine(), compiler, tuple(flags), tuple(names))
         so.with_suffix(".json").write_text(json.dumps(meta.__dict__, indent=1, sort_keys=True))
-    return load_library(so, key, names)
+    return so, key
+
+
+def _require_dense(fn: casadi.Function) -> None:
+    """Buffers and batch loops address every entry: refuse sparse inputs or outputs by name."""
+    for i in range(fn.n_in()):
+        if not fn.sparsity_in(i).is_dense():
+            raise ValueError(f"input {fn.name_in(i)} of {fn.name()} is sparse; densify it first")
+    for i in range(fn.n_out()):
+        if not fn.sparsity_out(i).is_dense():
+            raise ValueError(f"output {fn.name_out(i)} of {fn.name()} is sparse; densify it first")
 
 
 class BufferedFunction:
@@ -206,12 +250,7 @@ class BufferedFunction:
     def __init__(self, fn: casadi.Function, fixed=None):
         self.fn = fn
         fixed = fixed or {}
-        for i in range(fn.n_in()):
-            if not fn.sparsity_in(i).is_dense():
-                raise ValueError(f"input {fn.name_in(i)} of {fn.name()} is sparse; densify it first")
-        for i in range(fn.n_out()):
-            if not fn.sparsity_out(i).is_dense():
-                raise ValueError(f"output {fn.name_out(i)} of {fn.name()} is sparse; densify it first")
+        _require_dense(fn)
         self._buf, self._trigger = fn.buffer()
         self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
@@ -274,3 +313,302 @@ class BufferedFunction:
     def trigger(self):
         """Evaluate with whatever is in :attr:`inputs` (the zero-copy path: write the inputs in place)."""
         self._trigger()
+
+
+# --------------------------------------------------------------------------- batches on several threads
+# The loop around the CasADi-generated function. CasADi's own ``map(n, "openmp", k)`` generates a loop too,
+# but it hands the threads neighbouring slices of one work array and one pointer array, which they rewrite on
+# every state, so cache lines bounce between the cores: on the Delta forward dynamics two threads gained 1.4x
+# that way and gain 2.0x with this loop. Here each thread allocates its own work arrays (padded, so no cache
+# line is shared) and only reads the shared inputs. Plain str.format rather than a jinja template: the runtime never
+# imports jinja2 (STYLE.md item 7).
+_BATCH_C = """
+/* dynagen: evaluate {fn} at each of n points, split across n_threads OpenMP threads.
+   Input j of point k is arg[j] + k*arg_step[j] (step 0: one value shared by every point); likewise res. */
+#include <stdlib.h>
+CASADI_SYMBOL_EXPORT int {fn}_batch(long long n, int n_threads, const casadi_real** arg, const long long* arg_step,
+                                    casadi_real** res, const long long* res_step) {{
+  int flag = 0;
+  long long chunk = n / (16 * (long long) n_threads) + 1;
+  #pragma omp parallel num_threads(n_threads) reduction(||:flag)
+  {{
+    /* 8 spare elements either side keep one thread's arrays off another's cache lines. */
+    const casadi_real** a = (const casadi_real**) malloc(({sz_arg} + 16) * sizeof(casadi_real*));
+    casadi_real** r = (casadi_real**) malloc(({sz_res} + 16) * sizeof(casadi_real*));
+    casadi_int* iw = (casadi_int*) malloc(({sz_iw} + 16) * sizeof(casadi_int));
+    casadi_real* w = (casadi_real*) malloc(({sz_w} + 16) * sizeof(casadi_real));
+    long long k;
+    int j, mem, ok = a && r && iw && w;
+    #pragma omp critical(dynagen_{fn}_checkout)
+    mem = {fn}_checkout();
+    if (mem < 0) ok = 0;
+    /* Sixteen blocks per thread, handed out on demand: a thread whose core is busy with another
+       process takes fewer blocks instead of holding up the whole batch. */
+    #pragma omp for schedule(dynamic, chunk)
+    for (k = 0; k < n; ++k) {{
+      if (!ok) continue;
+      for (j = 0; j < {n_in}; ++j) a[8 + j] = arg[j] + k * arg_step[j];
+      for (j = 0; j < {n_out}; ++j) r[8 + j] = res[j] + k * res_step[j];
+      if ({fn}(a + 8, r + 8, iw + 8, w + 8, mem)) flag = 1;
+    }}
+    #pragma omp critical(dynagen_{fn}_checkout)
+    if (mem >= 0) {fn}_release(mem);
+    if (!ok) flag = 1;
+    free(a); free(r); free(iw); free(w);
+  }}
+  return flag;
+}}
+"""
+
+_OPENMP_PROBE = """
+#include <omp.h>
+__attribute__((visibility("default"))) int dynagen_openmp_probe(void) {
+  int n = 0;
+  #pragma omp parallel num_threads(2) reduction(+:n)
+  n += 1;
+  return n;
+}
+"""
+
+
+@functools.lru_cache(maxsize=None)
+def openmp_flags(cc: str | None = None) -> tuple | None:
+    """The extra flags with which ``cc`` builds OpenMP code, or None if it cannot.
+
+    The probe compiles a shared library with ``-fopenmp``, loads it and runs a
+    two-thread parallel region, so a compiler that accepts the flag but has no
+    runtime library to link (Apple's clang, a gcc without libgomp) counts as
+    unable. The answer is cached per compiler.
+
+    Parameters
+    ----------
+    cc : str, optional
+        C compiler (default :func:`find_compiler`).
+
+    Returns
+    -------
+    tuple of str or None
+        ``("-fopenmp",)``, or None when OpenMP is not available.
+    """
+    cc = cc or find_compiler()
+    if cc is None:
+        return None
+    flags = ("-fopenmp",)
+    with tempfile.TemporaryDirectory() as tmp:
+        c_file, so = Path(tmp) / "probe.c", Path(tmp) / "probe.so"
+        c_file.write_text(_OPENMP_PROBE)
+        res = subprocess.run([cc, *CFLAGS, *flags, "-o", str(so), str(c_file)], capture_output=True, text=True)
+        if res.returncode != 0:
+            return None
+        try:
+            ran = ctypes.CDLL(str(so)).dynagen_openmp_probe()
+        except OSError:
+            return None
+    return flags if ran == 2 else None
+
+
+def _default_threads() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # no affinity API (macOS, Windows)
+        return os.cpu_count() or 1
+
+
+def compile_batch(fn: casadi.Function, name: str | None = None, *, threads: int | None = None,
+                  directory: Path | None = None, cc: str | None = None, verbose: bool = False) -> "BatchFunction":
+    """Compile ``fn`` with a C loop over a batch of points, split across threads with OpenMP.
+
+    The function is generated to C by CasADi as in :func:`compile_functions`
+    (without its Jacobian), together with a loop that evaluates it at each
+    point of a batch, the threads taking blocks of consecutive points. The
+    library is cached by the hash of its source, compiler, flags (``-fopenmp``
+    or not) and machine. Each point is evaluated by the same C code as one
+    call of the compiled function, so the results do not depend on the number
+    of threads, bit for bit.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Function with dense inputs and outputs, e.g. ``delta_casadi.forward_dynamics``.
+    name : str, optional
+        Library base name (default ``<fn name>_batch``).
+    threads : int, optional
+        Threads per call (default: the cores this process may use); changeable
+        later through :attr:`BatchFunction.threads`. ``threads=1`` builds without OpenMP.
+    directory : Path, optional
+        Cache folder (default :func:`cache_dir`).
+    cc : str, optional
+        C compiler (default :func:`find_compiler`).
+    verbose : bool
+        Print the compiler command.
+
+    Returns
+    -------
+    BatchFunction
+        The batched callable. Without OpenMP it runs on one thread (with an
+        :class:`OpenMPMissingWarning`); without a C compiler it evaluates
+        ``fn.map`` on CasADi's virtual machine (with a :class:`CompilerMissingWarning`).
+
+    Notes
+    -----
+    libgomp's thread pool does not survive ``fork``: in a process that has
+    called a threaded batch, start worker processes with "spawn" or "forkserver".
+
+    Examples
+    --------
+    >>> import dynagen.generated.delta_casadi as dc, dynagen.generated.delta_numpy as dn
+    >>> fd = compile_batch(dc.forward_dynamics, threads=2)          # doctest: +SKIP
+    >>> xdot = fd(x, tau, dn.DEFAULT_PARAMS)   # x (B, 6), tau (B, 3) -> xdot (B, 6)  # doctest: +SKIP
+    """
+    threads = _default_threads() if threads is None else int(threads)
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1, not {threads}")
+    name = name or f"{fn.name()}_batch"
+    cc = cc or find_compiler()
+    if cc is None or shutil.which(cc) is None:
+        warnings.warn(f"no C compiler found (tried $CC, cc, gcc, clang): {name} runs on CasADi's virtual machine",
+                      CompilerMissingWarning, stacklevel=2)
+        return BatchFunction(fn, None, 1)
+    omp = openmp_flags(cc) if threads > 1 else ()
+    if omp is None:
+        warnings.warn(f"{cc} cannot build OpenMP code: {name} runs on one thread instead of {threads}",
+                      OpenMPMissingWarning, stacklevel=2)
+        omp, threads = (), 1
+    source = _generate_c([fn], name, with_jacobians=False) + _BATCH_C.format(
+        fn=fn.name(), n_in=fn.n_in(), n_out=fn.n_out(), sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
+        sz_iw=fn.sz_iw(), sz_w=fn.sz_w())
+    so, key = _build(source, name, [fn.name(), f"{fn.name()}_batch"], CFLAGS + tuple(omp), cc, directory, verbose)
+    _check_library(so, key, [fn.name(), f"{fn.name()}_batch"])
+    return BatchFunction(fn, so, threads, openmp=bool(omp))
+
+
+class BatchFunction:
+    """A function evaluated at a batch of points by a compiled, threaded C loop (see :func:`compile_batch`).
+
+    Call it like the numpy backend: each argument is either one value of
+    shape ``(n_i,)`` shared by every point (e.g. the parameter vector) or a
+    batch of shape ``(..., n_i)``; every batched argument has the same leading
+    shape ``...``, which the outputs take: ``(..., m)`` for a vector output and
+    ``(..., rows, cols)`` for a matrix. Matrix inputs are given flattened column-major,
+    ``n_i = rows * cols``. C-contiguous float64 batches are read in place, without a copy.
+
+    Attributes
+    ----------
+    fn : casadi.Function
+        The function evaluated at each point.
+    threads : int
+        Threads per call; 1 when the library was built without OpenMP.
+    openmp : bool
+        Whether the library was built with OpenMP.
+    path : Path or None
+        The shared library (None on the CasADi fallback).
+    """
+
+    def __init__(self, fn: casadi.Function, so_path, threads: int, openmp: bool = False):
+        _require_dense(fn)
+        self.fn = fn
+        self.openmp = openmp
+        self._threads = threads
+        self.path = Path(so_path) if so_path is not None else None
+        self._nnz_in = [fn.nnz_in(i) for i in range(fn.n_in())]
+        self._nnz_out = [fn.nnz_out(i) for i in range(fn.n_out())]
+        self._c = None
+        if so_path is not None:
+            lib = ctypes.CDLL(str(so_path))
+            getattr(lib, f"{fn.name()}_incref")()
+            c = getattr(lib, f"{fn.name()}_batch")
+            # A plain CDLL call releases the GIL, so other Python threads keep running meanwhile.
+            c.argtypes = [ctypes.c_longlong, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                          ctypes.c_void_p]
+            c.restype = ctypes.c_int
+            self._lib, self._c = lib, c
+            self._res_step = (ctypes.c_longlong * fn.n_out())(*self._nnz_out)
+
+    @property
+    def threads(self) -> int:
+        """Threads per call; setting it on a library built without OpenMP leaves it at 1."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value: int):
+        value = int(value)
+        if value < 1:
+            raise ValueError(f"threads must be at least 1, not {value}")
+        self._threads = value if self.openmp else 1
+
+    def _inputs(self, args):
+        if len(args) != len(self._nnz_in):
+            raise TypeError(f"{self.fn.name()} takes {len(self._nnz_in)} arguments, got {len(args)}")
+        arrays, shape = [], None
+        for i, (a, n) in enumerate(zip(args, self._nnz_in)):
+            a = np.ascontiguousarray(a, dtype=float)
+            if a.ndim == 0 and n == 1:
+                a = a.reshape(1)
+            if a.ndim == 0 or a.shape[-1] != n:
+                raise ValueError(f"{self.fn.name_in(i)} of {self.fn.name()} must have shape (..., {n}), "
+                                 f"not {a.shape}")
+            if a.ndim > 1:
+                if shape is not None and a.shape[:-1] != shape:
+                    raise ValueError(f"{self.fn.name_in(i)} has batch shape {a.shape[:-1]}, "
+                                     f"an earlier argument {shape}")
+                shape = a.shape[:-1]
+            arrays.append(a)
+        return arrays, (1,) if shape is None else shape
+
+    def __call__(self, *args, out=None):
+        """Evaluate at every point of the batch.
+
+        Parameters
+        ----------
+        *args : array_like
+            The inputs in the function's order, each ``(n_i,)`` (shared) or ``(..., n_i)`` (one per point).
+        out : ndarray or tuple of ndarray, optional
+            C-contiguous float64 arrays of shape ``(..., m_j)`` to write the outputs into
+            (``m_j = rows * cols``, column-major), e.g. to reuse them in a loop.
+
+        Returns
+        -------
+        ndarray or tuple of ndarray
+            The outputs, ``(..., m)`` or ``(..., rows, cols)``; a tuple when there are several.
+        """
+        arrays, shape = self._inputs(args)
+        n = int(np.prod(shape))
+        if out is None:
+            outs = [np.empty(shape + (m,)) for m in self._nnz_out]
+        else:
+            outs = list(out) if isinstance(out, (tuple, list)) else [out]
+            for j, (o, m) in enumerate(zip(outs, self._nnz_out)):
+                if (not isinstance(o, np.ndarray) or o.dtype != np.float64 or not o.flags.c_contiguous
+                        or o.shape != shape + (m,)):
+                    raise ValueError(f"out[{j}] must be a C-contiguous float64 array of shape {shape + (m,)}")
+            if len(outs) != len(self._nnz_out):
+                raise ValueError(f"out needs {len(self._nnz_out)} arrays, got {len(outs)}")
+        if n == 0:
+            pass
+        elif self._c is None:
+            self._casadi(arrays, outs, n)
+        else:
+            # Pointer tables built per call, not kept on self, so two Python threads may call at once.
+            arg = (ctypes.c_void_p * len(arrays))(*[a.ctypes.data for a in arrays])
+            arg_step = (ctypes.c_longlong * len(arrays))(*[0 if a.ndim == 1 else a.shape[-1] for a in arrays])
+            res = (ctypes.c_void_p * len(outs))(*[o.ctypes.data for o in outs])
+            if self._c(n, self._threads, arg, arg_step, res, self._res_step):
+                raise RuntimeError(f"{self.fn.name()}_batch failed (out of memory, or the function reported an error)")
+        views = []
+        for j, o in enumerate(outs):
+            rows, cols = self.fn.size_out(j)
+            views.append(o if rows == 1 or cols == 1 else o.reshape(shape + (cols, rows)).swapaxes(-1, -2))
+        return views[0] if len(views) == 1 else tuple(views)
+
+    def _casadi(self, arrays, outs, n):
+        """The no-compiler fallback: ``fn.map(n)`` on CasADi's virtual machine, same layout."""
+        ins = []
+        for i, a in enumerate(arrays):
+            rows, cols = self.fn.size_in(i)
+            reps = 1 if a.ndim == 1 else n
+            # Points side by side, each flattened column-major: exactly map's (rows, cols * n) input.
+            ins.append(a.reshape(-1).reshape((rows, cols * reps), order="F"))
+        res = self.fn.map(n)(*ins)
+        res = [res] if len(outs) == 1 else res
+        for o, r in zip(outs, res):
+            o.reshape(-1)[:] = np.asarray(r).ravel(order="F")
