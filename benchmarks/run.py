@@ -143,7 +143,7 @@ def bench_structure():
 def bench_delta():
     import dynagen.generated.delta_casadi as dc
     import dynagen.generated.delta_numpy as dn
-    from dynagen.compiled import BufferedFunction, compile_functions
+    from dynagen.compiled import BufferedFunction, compile_batch, compile_functions
 
     rows = []
     env = dict(os.environ, PYTHONHASHSEED="0")
@@ -190,7 +190,17 @@ def bench_delta():
         np.testing.assert_allclose(out.reshape(6, n, order="F").T[:3], dn.forward_dynamics(xb[:3], tb[:3], P),
                                    rtol=1e-11)
         t_map = per_call(lambda: fm(xbT, tbT), number=1, repeat=5)
-        rows.append(("compiled `map(10⁵)` as one C function", t_map, 0.1e-6 * n, f"{t_map / n * 1e9:.0f} ns/state"))
+        rows.append(("compiled CasADi `map(10⁵)` as one C function, 1 thread", t_map, None,
+                     f"{t_map / n * 1e9:.0f} ns/state"))
+        # The fast path: the same compiled function in a C loop split across the cores (OpenMP), reading
+        # the (n, 6) and (n, 3) arrays in place and sharing one parameter vector.
+        fb = compile_batch(f, directory=tmp)
+        out_b = fb(xb, tb, P)
+        ref_b = dn.forward_dynamics(xb, tb, P)
+        assert np.abs(out_b - ref_b).max() <= 1e-12 * np.abs(ref_b).max()
+        t_b = per_call(lambda: fb(xb, tb, P), number=1, repeat=21)
+        rows.append(("compiled `map(10⁵)`, `compile_batch` on every core (OpenMP)", t_b, 0.1e-6 * n,
+                     f"{t_b / n * 1e9:.0f} ns/state, {fb.threads} threads"))
     return rows
 
 
@@ -234,35 +244,52 @@ def bench_closed_loops():
         "backstepping, circle": dc.Backstepping(circle),
         "adaptive backstepping, figure-eight": dc.AdaptiveBackstepping(eight),
     }
+    workload = laws["adaptive backstepping, figure-eight"]
     qd0, _, _ = eight.joint(t[:1])
     x0_eight = np.concatenate([qd0[0] + 0.01, np.zeros(3)])  # +0.01 rad offset, as in the issue's workload
-    tight = simulate(plant, x0_eight, t, laws["adaptive backstepping, figure-eight"], rtol=1e-11, atol=1e-13)
+    tight = simulate(plant, x0_eight, t, workload, rtol=1e-11, atol=1e-13)
+
+    def timed(ctrl, x0, **kw):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            simulate(plant, x0, t, ctrl, **kw)  # builds (and caches) the graph or library first
+            runs = [simulate(plant, x0, t, ctrl, **kw) for _ in range(5)]
+        return runs[0], statistics.median(r.wall_time for r in runs)
+
     for label, ctrl in laws.items():
-        x0 = x0_eight if "figure" in label else None
+        x0 = x0_eight if ctrl is workload else None
         if x0 is None:
             q0, _, _ = ctrl.reference.joint(t[:1])
             x0 = np.concatenate([q0[0] + 0.01, np.zeros(3)])
         for backend in ("casadi", "compiled"):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                runs = [simulate(plant, x0, t, ctrl, backend=backend, rtol=1e-6, atol=1e-9) for _ in range(3)]
-            w = statistics.median(r.wall_time for r in runs)
-            note = f"RTF {T / w:.0f}×, {runs[0].info['nsteps']} steps"
-            target = None
-            if "figure" in label:
-                err = np.abs(runs[0].x[:, :3] - tight.x[:, :3]).max()
-                note += f", max |q − q_tight| = {err:.1e} rad"
-                target = 2.0
-            rows.append((f"20 s {label}, {backend} (CVODES rtol 1e-6)", w, target, note))
-    # What a user would write by hand: solve_ivp with the numpy right-hand side; 2 s only (it is slow),
-    # reported per simulated second next to the whole-horizon call.
-    ctrl = laws["adaptive backstepping, figure-eight"]
-    t2 = np.linspace(0.0, 2.0, 201)
-    r = simulate(plant, x0_eight, t2, ctrl, backend="scipy", method="LSODA", rtol=1e-6, atol=1e-9)
-    fast = min(w for (what, w, _, _) in rows if "figure" in what)
-    rows.append(("2 s adaptive figure-eight, `solve_ivp` LSODA (numpy plant RHS, law through CasADi)", r.wall_time, None,
-                 f"{r.wall_time / 2.0:.2f} s per simulated s; the fastest whole-horizon call is "
-                 f"{(r.wall_time / 2.0) / (fast / T):.0f}× faster per simulated second"))
+            r, w = timed(ctrl, x0, backend=backend, rtol=1e-6, atol=1e-9)
+            note = f"RTF {T / w:.0f}×, {r.info['nsteps']} steps"
+            if ctrl is workload:
+                note += f", max |q − q_tight| = {np.abs(r.x[:, :3] - tight.x[:, :3]).max():.1e} rad"
+            rows.append((f"20 s {label}, {backend} (CVODES rtol 1e-6)", w, None, note))
+    # The workload in error coordinates (the integrators resolve q - q_d, not the 20 rad/s reference it
+    # follows); absolute tolerances on q - q_d of 1e-7 rad, a tenth of the accuracy criterion.
+    fastest = {}
+    for backend, kw in (("compiled", dict(rtol=1e-3, atol=1e-7)),
+                        ("rodas", dict(rtol=1e-3, atol=np.r_[[1e-7] * 3, [1e-5] * 3, [1e-6] * 3]))):
+        r, w = timed(workload, x0_eight, backend=backend, coordinates="error", **kw)
+        err = np.abs(r.x[:, :3] - tight.x[:, :3]).max()
+        tol = "atol 1e-7" if backend == "compiled" else "atol q 1e-7 rad, q' 1e-5 rad/s, π̂ 1e-6"
+        what = "CVODES" if backend == "compiled" else "compiled RODAS4"
+        rows.append((f"20 s adaptive backstepping, figure-eight, {backend} ({what}), error coordinates, rtol 1e-3, "
+                     f"{tol}", w, 0.020, f"RTF {T / w:.0f}×, {r.info['nsteps']} steps, max |q − q_tight| = {err:.1e} "
+                                        f"rad ({'within' if err <= 1e-6 else '**outside**'} 1e-6)"))
+        fastest[backend] = w
+    best = min(fastest.values())
+    # What a user would write by hand: solve_ivp with the generated numpy plant and the law as a callback,
+    # over the same 20 s (one run each: they take seconds).
+    for method in ("LSODA", "BDF"):
+        r = simulate(plant, x0_eight, t, workload, backend="scipy", method=method, rtol=1e-6, atol=1e-9)
+        err = np.abs(r.x[:, :3] - tight.x[:, :3]).max()
+        ratio = r.wall_time / best
+        rows.append((f"20 s adaptive figure-eight, `solve_ivp` {method} (numpy plant RHS, law callback), rtol 1e-6",
+                     r.wall_time, None, f"one run; max |q − q_tight| = {err:.1e} rad; the RODAS4 row is "
+                                        f"{ratio:.0f}× faster{' (target 5000×: met)' if ratio >= 5000 else ' (target 5000×: **not met**)'}"))
     return rows
 
 

@@ -41,6 +41,14 @@ class Controller:
         """Return ``(u, zdot)`` as CasADi expressions of ``t`` (1x1), ``x`` (nx) and ``z`` (nz)."""
         raise NotImplementedError
 
+    def reference_state(self, t):
+        """``(x_r, x_r')``: the plant state the law tracks and its derivative, as CasADi columns of ``t``.
+
+        ``None`` (the default) for laws without one; tracking laws that define it can be simulated in
+        error coordinates (``simulate(..., coordinates="error")``).
+        """
+        return None
+
     def initial_state(self) -> np.ndarray:
         """Initial controller state ``z(0)``, shape ``(nz,)``."""
         return np.zeros(self.nz)

@@ -421,6 +421,11 @@ class DeltaController(Controller):
         """The law's gains by name (3x3 arrays)."""
         raise NotImplementedError
 
+    def reference_state(self, t):
+        """``((q_d, q'_d), (q'_d, q''_d))`` of the checked reference, for error-coordinate simulation."""
+        qd, dqd, ddqd = self.reference.symbolic(t)
+        return casadi.vertcat(qd, dqd), casadi.vertcat(dqd, ddqd)
+
     def joint_errors(self, t, x):
         """``(q - q_d, q' - q'_d)`` [rad, rad/s] on the grid ``t`` (N,) for states ``x`` (N, 6)."""
         qd, dqd, _ = self.reference.joint(t)

@@ -10,12 +10,22 @@ Two backends integrate the same equations:
   built with the machine's C compiler (cached by hash, see
   :mod:`dynagen.compiled`) and handed to the same CVODES call; falls back to
   ``"casadi"`` with a warning when there is no C compiler.
+* ``"rodas"``: the same closed loop generated to C together with dynagen's
+  RODAS4 driver (:mod:`dynagen.rodas`): the whole horizon is one C call with
+  no interpreter or virtual machine inside the step loop; the fastest backend
+  for the stiff loops. Falls back to ``"compiled"`` with a warning when there
+  is no C compiler.
 * ``"scipy"``: ``scipy.integrate.solve_ivp`` with the generated numpy
   right-hand side and a numeric controller callback ``u = controller(t, x)``
   (what one would write by hand; slow for stiff loops).
 
-Both refuse non-finite or exploding states with a :class:`SimulationError`
-naming the time.
+With ``coordinates="error"`` a tracking loop is integrated in the deviation
+``x - x_r(t)`` from the controller's reference state (the Delta laws: ``x_r =
+(q_d, q'_d)``), so the integrator resolves the small tracking error rather than
+the reference it follows; the output is ``x_r(t) + (x - x_r)`` on the grid, the
+same trajectory, and ``atol`` keeps its meaning (absolute error in the state's
+units). All backends refuse non-finite or exploding states with a
+:class:`SimulationError` naming the time.
 """
 
 from __future__ import annotations
@@ -28,7 +38,8 @@ import numpy as np
 
 from .control import Controller, ZeroInput
 
-__all__ = ["Plant", "SimulationError", "SimulationResult", "BatchResult", "simulate", "simulate_batch"]
+__all__ = ["Plant", "SimulationError", "SimulationResult", "BatchResult", "simulate", "simulate_batch",
+           "closed_loop_dae", "rodas_integrator"]
 
 
 class SimulationError(RuntimeError):
@@ -122,8 +133,8 @@ def _check_states(t, x, max_state, what="state"):
 
 
 def simulate(plant: Plant, x0, t, controller=None, *, backend: str = "casadi", rtol: float = 1e-8,
-             atol: float = 1e-10, max_state: float = 1e6, method: str = "LSODA",
-             max_num_steps: int = 1_000_000) -> SimulationResult:
+             atol=1e-10, max_state: float = 1e6, method: str = "LSODA",
+             max_num_steps: int = 1_000_000, coordinates: str = "plant") -> SimulationResult:
     """Integrate ``x' = F(x, controller(t, x), params)`` on the time grid ``t``.
 
     Parameters
@@ -136,15 +147,20 @@ def simulate(plant: Plant, x0, t, controller=None, *, backend: str = "casadi", r
     controller : Controller or callable, optional
         A :class:`~dynagen.control.Controller` (both backends), or a plain
         callable ``u = f(t, x)`` (scipy backend only). Default: zero input.
-    backend : {"casadi", "compiled", "scipy"}
-    rtol, atol : float
-        Integrator tolerances.
+    backend : {"casadi", "compiled", "rodas", "scipy"}
+    rtol : float
+        Relative tolerance.
+    atol : float or array_like, shape (nx + nz,)
+        Absolute tolerance; per state (plant states, then controller states) with ``"rodas"`` only.
+    coordinates : {"plant", "error"}
+        ``"error"``: integrate ``x - x_r(t)`` (casadi, compiled and rodas backends; the controller must
+        provide :meth:`~dynagen.control.Controller.reference_state`).
     max_state : float
         Any state entry beyond this magnitude counts as divergence.
     method : str
         ``solve_ivp`` method for the scipy backend.
     max_num_steps : int
-        CVODES step limit for the casadi backend.
+        Step limit (CVODES, RODAS4).
 
     Returns
     -------
@@ -164,29 +180,73 @@ def simulate(plant: Plant, x0, t, controller=None, *, backend: str = "casadi", r
     if not np.isfinite(x0).all():
         raise ValueError(f"x0 must be finite, got {x0}")
     ctrl = _as_controller(controller, plant)
+    if backend not in ("casadi", "compiled", "rodas", "scipy"):
+        raise ValueError(f"backend must be 'casadi', 'compiled', 'rodas' or 'scipy', got {backend!r}")
+    if coordinates not in ("plant", "error"):
+        raise ValueError(f"coordinates must be 'plant' or 'error', got {coordinates!r}")
+    if coordinates == "error" and backend == "scipy":
+        raise ValueError("coordinates='error' needs a CasADi-traced loop: use backend 'casadi', 'compiled' or 'rodas'")
+    if np.ndim(atol) and backend != "rodas":
+        raise ValueError(f"a per-state atol (shape {np.shape(atol)}) needs backend='rodas'; {backend!r} takes a "
+                         "scalar")
+    if backend == "rodas":
+        res = _simulate_rodas(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, coordinates)
+        if res is not None:
+            return res
+        backend = "compiled"
     if backend in ("casadi", "compiled"):
-        return _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, backend == "compiled")
-    if backend == "scipy":
-        return _simulate_scipy(plant, x0, t, ctrl, rtol, atol, max_state, method)
-    raise ValueError(f"backend must be 'casadi', 'compiled' or 'scipy', got {backend!r}")
+        return _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, backend == "compiled",
+                                coordinates)
+    return _simulate_scipy(plant, x0, t, ctrl, rtol, atol, max_state, method)
+
+
+def _loop_expressions(plant: Plant, ctrl: Controller, coordinates: str):
+    """Symbols ``(t, s, p)``, the closed-loop ``ds/dt`` and the reference ``x_r(t)`` added back to ``s``.
+
+    ``s = (x, z)`` in plant coordinates, ``s = (x - x_r(t), z)`` in error coordinates.
+    """
+    tt = casadi.SX.sym("t")
+    xs = casadi.SX.sym("x", plant.nx)
+    z = casadi.SX.sym("z", ctrl.nz)
+    p = casadi.SX.sym("p", plant.params.size)
+    if coordinates == "error":
+        ref = ctrl.reference_state(tt)
+        if ref is None:
+            raise ValueError(f"controller {ctrl.name!r} has no reference state, so coordinates='error' does not "
+                             "apply; use coordinates='plant'")
+        xr, dxr = (casadi.densify(casadi.SX(v)) for v in ref)
+        if xr.shape != (plant.nx, 1) or dxr.shape != (plant.nx, 1):
+            raise ValueError(f"{ctrl.name}.reference_state must give two ({plant.nx}, 1) columns, got {xr.shape}, "
+                             f"{dxr.shape}")
+    else:
+        xr = dxr = casadi.SX.zeros(plant.nx, 1)
+    x = xs + xr
+    u, zdot = ctrl.casadi_function()(tt, x, z)
+    ode = casadi.cse(casadi.vertcat(plant.f_casadi(x, u, p) - dxr, zdot))
+    return tt, casadi.vertcat(xs, z), p, ode, casadi.Function("x_ref", [tt], [xr])
+
+
+def _to_plant(ctrl_ref: casadi.Function, t, traj, nx):
+    """Add the reference state back on the grid (a no-op in plant coordinates)."""
+    if ctrl_ref.sparsity_out(0).nnz() == 0:
+        return traj
+    traj = traj.copy()
+    traj[:, :nx] += np.asarray(ctrl_ref.map(t.size)(t.reshape(1, -1))).T
+    return traj
 
 
 def closed_loop_dae(plant: Plant, ctrl: Controller, name: str = "closed_loop",
-                    compiled: bool = False) -> casadi.Function:
+                    compiled: bool = False, coordinates: str = "plant") -> casadi.Function:
     """The closed loop ``(x, z)' = (F(x, u, p), zdot)`` as a CasADi DAE function (integrator input names).
 
     The plant parameters are the DAE's parameter input ``p``, so one function serves a single run
     (``p`` = the plant's) and batches of parameter draws. With ``compiled`` it is generated to C with its
     Jacobian (``dynagen.compiled``); without a C compiler the SX function comes back, with a warning.
+    With ``coordinates="error"`` the state is ``(x - x_r(t), z)`` (see :func:`simulate`).
     """
-    tt = casadi.SX.sym("t")
-    x = casadi.SX.sym("x", plant.nx)
-    z = casadi.SX.sym("z", ctrl.nz)
-    p = casadi.SX.sym("p", plant.params.size)
-    u, zdot = ctrl.casadi_function()(tt, x, z)
-    ode = casadi.vertcat(plant.f_casadi(x, u, p), zdot)
+    tt, s, p, ode, _ = _loop_expressions(plant, ctrl, coordinates)
     empty = casadi.SX(0, 1)
-    dae = casadi.Function(name, [tt, casadi.vertcat(x, z), empty, p, empty], [ode, empty, empty, empty],
+    dae = casadi.Function(name, [tt, s, empty, p, empty], [ode, empty, empty, empty],
                           casadi.dyn_in(), casadi.dyn_out())
     if compiled:
         from .compiled import compile_functions
@@ -195,18 +255,78 @@ def closed_loop_dae(plant: Plant, ctrl: Controller, name: str = "closed_loop",
     return dae
 
 
-def _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, compiled=False):
+def _need_controller(ctrl, backend):
     if not isinstance(ctrl, Controller):
         raise TypeError(
-            f"the casadi backend needs a dynagen.control.Controller (a law CasADi can trace), got {ctrl!r}; "
+            f"the {backend} backend needs a dynagen.control.Controller (a law CasADi can trace), got {ctrl!r}; "
             "wrap a CasADi-traceable callable in FunctionController, or use backend='scipy'"
         )
-    dae = closed_loop_dae(plant, ctrl, compiled=compiled)
+
+
+def _initial(plant, ctrl, x0, t, x_ref):
+    """The integrator's initial state ``s0`` in the chosen coordinates."""
+    s0 = np.concatenate([x0, ctrl.initial_state()])
+    if x_ref.sparsity_out(0).nnz():
+        s0[:plant.nx] -= np.asarray(x_ref(t[0])).ravel()
+    return s0
+
+
+def _finish(plant, ctrl, t, traj, backend, wall, info, max_state):
+    _check_states(t, traj[:, :plant.nx], max_state)
+    law = ctrl.casadi_function().map(t.size)
+    uu, _ = law(t.reshape(1, -1), traj[:, :plant.nx].T, traj[:, plant.nx:].T)
+    return SimulationResult(t, traj[:, :plant.nx], np.asarray(uu).T, traj[:, plant.nx:], backend, wall, info)
+
+
+def rodas_integrator(plant: Plant, ctrl: Controller, coordinates: str = "plant"):
+    """The closed loop's compiled RODAS4 integrator (:class:`dynagen.rodas.RodasIntegrator`) and ``x_r``.
+
+    Built once per controller object and coordinates (and cached on disk by the C source's hash);
+    ``(None, x_ref)`` without a C compiler.
+    """
+    from .rodas import compile_rodas
+
+    cache = ctrl.__dict__.setdefault("_rodas", {})
+    key = (plant.name, plant.nx, plant.params.size, coordinates)
+    if key not in cache:
+        tt, s, p, ode, x_ref = _loop_expressions(plant, ctrl, coordinates)
+        fn = casadi.Function("closed_loop", [tt, s, p], [ode])
+        cache[key] = (compile_rodas(fn, f"{plant.name}_{ctrl.name}_{coordinates}"), x_ref)
+    return cache[key]
+
+
+def _simulate_rodas(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, coordinates):
+    from .rodas import RodasError
+
+    _need_controller(ctrl, "rodas")
+    integ, x_ref = rodas_integrator(plant, ctrl, coordinates)
+    if integ is None:
+        return None
+    ns = plant.nx + ctrl.nz
+    if np.ndim(atol) and np.size(atol) != ns:
+        raise ValueError(f"a per-state atol needs {ns} entries (plant states, then controller states), "
+                         f"got {np.size(atol)}")
+    s0 = _initial(plant, ctrl, x0, t, x_ref)
+    t0 = time.perf_counter()
+    try:
+        traj, info = integ.integrate(s0, plant.params, t, rtol=rtol, atol=atol, max_steps=max_num_steps,
+                                     max_state=max_state)
+    except RodasError as exc:
+        raise SimulationError(str(exc)) from exc
+    wall = time.perf_counter() - t0
+    return _finish(plant, ctrl, t, _to_plant(x_ref, t, traj, plant.nx), "rodas", wall, info, max_state)
+
+
+def _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, compiled=False,
+                     coordinates="plant"):
+    _need_controller(ctrl, "compiled" if compiled else "casadi")
+    dae = closed_loop_dae(plant, ctrl, compiled=compiled, coordinates=coordinates)
+    x_ref = _loop_expressions(plant, ctrl, coordinates)[4] if coordinates == "error" else None
     backend = "compiled" if dae.class_name() == "External" else "casadi"
     # regularity_check makes CVODES stop at the first NaN/Inf instead of shrinking its step forever.
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "regularity_check": True}
     F = casadi.integrator("closed_loop", "cvodes", dae, float(t[0]), t[1:].tolist(), opts)
-    s0 = np.concatenate([x0, ctrl.initial_state()])
+    s0 = np.concatenate([x0, ctrl.initial_state()]) if x_ref is None else _initial(plant, ctrl, x0, t, x_ref)
     t0 = time.perf_counter()
     try:
         sf = np.asarray(F(x0=s0, p=plant.params)["xf"]).T
@@ -214,12 +334,11 @@ def _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, c
         raise SimulationError(_locate_failure(s0, plant.params, t, opts, dae, exc)) from exc
     wall = time.perf_counter() - t0
     traj = np.vstack([s0, sf])
-    _check_states(t, traj[:, :plant.nx], max_state)
-    law = ctrl.casadi_function().map(t.size)
-    uu, _ = law(t.reshape(1, -1), traj[:, :plant.nx].T, traj[:, plant.nx:].T)
+    if x_ref is not None:
+        traj = _to_plant(x_ref, t, traj, plant.nx)
     stats = F.stats()
     info = {k: stats.get(k) for k in ("nsteps", "nfevals", "nlinsetups", "netfails")}
-    return SimulationResult(t, traj[:, :plant.nx], np.asarray(uu).T, traj[:, plant.nx:], backend, wall, info)
+    return _finish(plant, ctrl, t, traj, backend, wall, info, max_state)
 
 
 def _locate_failure(s0, params, t, opts, dae, exc) -> str:
