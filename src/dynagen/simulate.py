@@ -219,7 +219,7 @@ def _loop_expressions(plant: Plant, ctrl: Controller, coordinates: str):
             raise ValueError(f"{ctrl.name}.reference_state must give two ({plant.nx}, 1) columns, got {xr.shape}, "
                              f"{dxr.shape}")
     else:
-        xr = dxr = casadi.SX.zeros(plant.nx, 1)
+        xr = dxr = casadi.SX(plant.nx, 1)  # structurally zero: nothing to add back
     x = xs + xr
     u, zdot = ctrl.casadi_function()(tt, x, z)
     ode = casadi.cse(casadi.vertcat(plant.f_casadi(x, u, p) - dxr, zdot))
