@@ -19,8 +19,8 @@ the GIL, so :meth:`RodasIntegrator.integrate_batch` runs runs on all cores.
 
 Why a dedicated integrator: through CasADi's CVODES interface each step of the
 Delta's adaptive loop costs about 6 µs, while the compiled right-hand side
-costs 0.5 µs; here a step is six plain C calls of ``f``, one of the Jacobian
-and a 9 x 9 LU.
+costs 0.5 µs; here a step is five plain C calls of ``f``, one of the Jacobian
+(which returns ``f`` too) and a 9 x 9 LU.
 """
 
 from __future__ import annotations
