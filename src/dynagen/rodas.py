@@ -37,6 +37,8 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+from . import compiled
+
 __all__ = ["RodasError", "RodasIntegrator", "compile_rodas", "rodas_source"]
 
 #: Return codes of ``dg_integrate`` (csrc/rodas4.c) and what they mean.
@@ -165,7 +167,11 @@ class RodasIntegrator:
         x0, p, t = self._args(x0, p, t)
         if not adaptive and not h0 > 0:
             raise ValueError(f"a fixed-step run needs h0 > 0, got {h0}")
-        atol = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, dtype=float), (self.nx,)))
+        atol = np.asarray(atol, dtype=float)
+        if atol.ndim and atol.size != self.nx:
+            raise ValueError(f"a per-state atol needs {self.nx} entries (the integrated state's order), got "
+                             f"{atol.size}")
+        atol = np.ascontiguousarray(np.broadcast_to(atol.reshape(-1) if atol.ndim else atol, (self.nx,)))
         if not (np.all(atol > 0) and rtol >= 0):
             raise ValueError(f"need atol > 0 (per state) and rtol >= 0, got atol = {atol}, rtol = {rtol}")
         code, out, stats, t_fail = self._call(x0, p, t, float(rtol), atol, float(h0), float(hmax),
@@ -213,7 +219,7 @@ class RodasIntegrator:
             except RodasError as exc:
                 stats[k] = {"error": str(exc)}
 
-        workers = threads or os.cpu_count() or 1
+        workers = threads or compiled._default_threads()
         if workers == 1 or B == 1:
             for k in range(B):
                 run(k)
@@ -250,8 +256,6 @@ def compile_rodas(ode: casadi.Function, name: str, *, directory: Path | None = N
     dynagen.compiled.StaleLibraryError, dynagen.compiled.ForeignLibraryError
         When a cached library does not match (checked before it is loaded).
     """
-    from . import compiled
-
     if ode.n_in() != 3 or ode.n_out() != 1:
         raise ValueError(f"ode must map (t, x, p) to xdot, {ode.name()} has {ode.n_in()} inputs, "
                          f"{ode.n_out()} outputs")

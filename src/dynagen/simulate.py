@@ -244,7 +244,12 @@ def closed_loop_dae(plant: Plant, ctrl: Controller, name: str = "closed_loop",
     Jacobian (``dynagen.compiled``); without a C compiler the SX function comes back, with a warning.
     With ``coordinates="error"`` the state is ``(x - x_r(t), z)`` (see :func:`simulate`).
     """
-    tt, s, p, ode, _ = _loop_expressions(plant, ctrl, coordinates)
+    return _loop_dae(plant, ctrl, name, compiled, coordinates)[0]
+
+
+def _loop_dae(plant, ctrl, name, compiled, coordinates):
+    """:func:`closed_loop_dae` together with the reference ``x_r(t)`` its state is measured from."""
+    tt, s, p, ode, x_ref = _loop_expressions(plant, ctrl, coordinates)
     empty = casadi.SX(0, 1)
     dae = casadi.Function(name, [tt, s, empty, p, empty], [ode, empty, empty, empty],
                           casadi.dyn_in(), casadi.dyn_out())
@@ -252,7 +257,7 @@ def closed_loop_dae(plant: Plant, ctrl: Controller, name: str = "closed_loop",
         from .compiled import compile_functions
 
         dae = compile_functions([dae], f"{plant.name}_{ctrl.name}_{name}")[name]
-    return dae
+    return dae, x_ref
 
 
 def _need_controller(ctrl, backend):
@@ -302,10 +307,6 @@ def _simulate_rodas(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, co
     integ, x_ref = rodas_integrator(plant, ctrl, coordinates)
     if integ is None:
         return None
-    ns = plant.nx + ctrl.nz
-    if np.ndim(atol) and np.size(atol) != ns:
-        raise ValueError(f"a per-state atol needs {ns} entries (plant states, then controller states), "
-                         f"got {np.size(atol)}")
     s0 = _initial(plant, ctrl, x0, t, x_ref)
     t0 = time.perf_counter()
     try:
@@ -320,22 +321,19 @@ def _simulate_rodas(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, co
 def _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, compiled=False,
                      coordinates="plant"):
     _need_controller(ctrl, "compiled" if compiled else "casadi")
-    dae = closed_loop_dae(plant, ctrl, compiled=compiled, coordinates=coordinates)
-    x_ref = _loop_expressions(plant, ctrl, coordinates)[4] if coordinates == "error" else None
+    dae, x_ref = _loop_dae(plant, ctrl, "closed_loop", compiled, coordinates)
     backend = "compiled" if dae.class_name() == "External" else "casadi"
     # regularity_check makes CVODES stop at the first NaN/Inf instead of shrinking its step forever.
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "regularity_check": True}
     F = casadi.integrator("closed_loop", "cvodes", dae, float(t[0]), t[1:].tolist(), opts)
-    s0 = np.concatenate([x0, ctrl.initial_state()]) if x_ref is None else _initial(plant, ctrl, x0, t, x_ref)
+    s0 = _initial(plant, ctrl, x0, t, x_ref)
     t0 = time.perf_counter()
     try:
         sf = np.asarray(F(x0=s0, p=plant.params)["xf"]).T
     except RuntimeError as exc:
         raise SimulationError(_locate_failure(s0, plant.params, t, opts, dae, exc)) from exc
     wall = time.perf_counter() - t0
-    traj = np.vstack([s0, sf])
-    if x_ref is not None:
-        traj = _to_plant(x_ref, t, traj, plant.nx)
+    traj = _to_plant(x_ref, t, np.vstack([s0, sf]), plant.nx)
     stats = F.stats()
     info = {k: stats.get(k) for k in ("nsteps", "nfevals", "nlinsetups", "netfails")}
     return _finish(plant, ctrl, t, traj, backend, wall, info, max_state)
