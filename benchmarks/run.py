@@ -246,7 +246,7 @@ def bench_closed_loops():
     import warnings
 
     from dynagen.course.slides import slide_circle, slide_figure_eight
-    from dynagen.simulate import Plant, simulate
+    from dynagen.simulate import Plant, rodas_integrator, simulate
     from dynagen.systems import delta as dc
     from dynagen.systems.delta import DeltaRobot
 
@@ -268,12 +268,18 @@ def bench_closed_loops():
     x0_eight = np.concatenate([qd0[0] + 0.01, np.zeros(3)])  # +0.01 rad offset, as in the issue's workload
     tight = simulate(plant, x0_eight, t, workload, rtol=1e-11, atol=1e-13)
 
-    def timed(ctrl, x0, **kw):
+    def timed(ctrl, x0, repeat=7, **kw):
+        """Median seconds around the user's call (and of its integration alone), after a first call that
+        builds (and caches) the graph or library."""
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            simulate(plant, x0, t, ctrl, **kw)  # builds (and caches) the graph or library first
-            runs = [simulate(plant, x0, t, ctrl, **kw) for _ in range(5)]
-        return runs[0], statistics.median(r.wall_time for r in runs)
+            simulate(plant, x0, t, ctrl, **kw)
+            calls, runs = [], []
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                runs.append(simulate(plant, x0, t, ctrl, **kw))
+                calls.append(time.perf_counter() - t0)
+        return runs[0], statistics.median(calls), statistics.median(r.wall_time for r in runs)
 
     for label, ctrl in laws.items():
         x0 = x0_eight if ctrl is workload else None
@@ -281,34 +287,83 @@ def bench_closed_loops():
             q0, _, _ = ctrl.reference.joint(t[:1])
             x0 = np.concatenate([q0[0] + 0.01, np.zeros(3)])
         for backend in ("casadi", "compiled"):
-            r, w = timed(ctrl, x0, backend=backend, rtol=1e-6, atol=1e-9)
-            note = f"RTF {T / w:.0f}×, {r.info['nsteps']} steps"
+            r, call, integ = timed(ctrl, x0, repeat=5, backend=backend, rtol=1e-6, atol=1e-9)
+            note = f"RTF {T / call:.0f}× around the call, integration alone {fmt_time(integ)}, {r.info['nsteps']} steps"
             if ctrl is workload:
                 note += f", max |q − q_tight| = {np.abs(r.x[:, :3] - tight.x[:, :3]).max():.1e} rad"
-            rows.append((f"20 s {label}, {backend} (CVODES rtol 1e-6)", w, None, note))
+            rows.append((f"20 s {label}, {backend} (CVODES rtol 1e-6), the whole `simulate` call", call, None, note))
     # The workload in error coordinates (the integrators resolve q - q_d, not the 20 rad/s reference it
-    # follows); absolute tolerances on q - q_d of 1e-7 rad, a tenth of the accuracy criterion.
-    fastest = {}
-    for backend, kw in (("compiled", dict(rtol=1e-3, atol=1e-7)),
-                        ("rodas", dict(rtol=1e-3, atol=np.r_[[1e-7] * 3, [1e-5] * 3, [1e-6] * 3]))):
-        r, w = timed(workload, x0_eight, backend=backend, coordinates="error", **kw)
-        err = np.abs(r.x[:, :3] - tight.x[:, :3]).max()
-        tol = "atol 1e-7" if backend == "compiled" else "atol q 1e-7 rad, q' 1e-5 rad/s, π̂ 1e-6"
-        what = "CVODES" if backend == "compiled" else "compiled RODAS4"
-        rows.append((f"20 s adaptive backstepping, figure-eight, {backend} ({what}), error coordinates, rtol 1e-3, "
-                     f"{tol}", w, 0.020, f"RTF {T / w:.0f}×, {r.info['nsteps']} steps, max |q − q_tight| = {err:.1e} "
-                                        f"rad ({'within' if err <= 1e-6 else '**outside**'} 1e-6)"))
-        fastest[backend] = w
-    best = min(fastest.values())
+    # follows). The headline: RODAS4 with absolute tolerances on q - q_d of 1e-7 rad (q' 1e-5 rad/s, pi_hat
+    # 1e-6), a tenth of the accuracy criterion, the settings of the last run of this table.
+    r, w_cvodes, i_cvodes = timed(workload, x0_eight, backend="compiled", coordinates="error", rtol=1e-3, atol=1e-7)
+    err = np.abs(r.x[:, :3] - tight.x[:, :3]).max()
+    rows.append(("20 s adaptive backstepping, figure-eight, compiled (CVODES), error coordinates, rtol 1e-3, atol 1e-7, "
+                 "the whole call", w_cvodes, None,
+                 f"RTF {T / w_cvodes:.0f}×, integration alone {fmt_time(i_cvodes)}, {r.info['nsteps']} steps, "
+                 f"max |q − q_tight| = {err:.1e} rad"))
+    head_kw = dict(backend="rodas", coordinates="error", rtol=1e-3, atol=np.r_[[1e-7] * 3, [1e-5] * 3, [1e-6] * 3])
+    r, call, integ = timed(workload, x0_eight, repeat=21, **head_kw)
+    err = np.abs(r.x[:, :3] - tight.x[:, :3]).max()
+    ratio = call / integ
+    rows.append(("**headline**: 20 s adaptive backstepping, figure-eight, `simulate(..., backend=\"rodas\", "
+                 "coordinates=\"error\")`, rtol 1e-3, atol q 1e-7 rad, q' 1e-5 rad/s, π̂ 1e-6: the whole call", call,
+                 T / 3000, f"RTF {T / call:.0f}× end to end (target ≥ 3000×; before this change 20.8 ms around the "
+                           f"call on this machine, RTF 960×); {r.info['nsteps']} steps, {r.info['nreject']} rejected; "
+                           f"max |q − q_tight| = {err:.1e} rad ({'within' if err <= 1e-6 else '**outside**'} 1e-6)"))
+    rows.append(("headline: its integration alone (`wall_time`, timed in C by the integrating thread)", integ, None,
+                 f"the whole call is {ratio:.2f}× its integration (target ≤ 1.3×: "
+                 f"{'met' if ratio <= 1.3 else f'**missed by {100 * (ratio / 1.3 - 1):.0f} %**'}; before this change "
+                 f"6.4×: 20.8 ms around 3.2 ms). The grid outputs (x with the reference added back, u at the 2001 points) are "
+                 f"computed by a helper thread while the integration runs; the rest is the state check and the "
+                 f"call's own validation"))
+    # The same loop with the outputs after the integration, on one thread (what the call costs on one core).
+    from dynagen.simulate import _initial
+
+    integ_c, x_ref = rodas_integrator(plant, workload, "error")
+    s0 = _initial(plant, workload, x0_eight, t, x_ref)
+    serial = per_call(lambda: integ_c.integrate_outputs(s0, plant.params, t, threads=1, rtol=1e-3,
+                                                        atol=head_kw["atol"]), repeat=11)
+    rows.append(("headline on one core: integration, then the grid outputs on the same thread (one C call)", serial,
+                 None, f"{serial / integ:.2f}× the integration: the outputs cost "
+                       f"{fmt_time(max(serial - integ, 0.0))} over the 2001 points when they cannot overlap"))
+    loose = dict(head_kw, atol=np.r_[[3e-7] * 3, [3e-5] * 3, [3e-6] * 3])
+    r_l, call_l, integ_l = timed(workload, x0_eight, repeat=11, **loose)
+    rows.append(("the same call with atol q 3e-7 rad, q' 3e-5, π̂ 3e-6", call_l, None,
+                 f"integration {fmt_time(integ_l)}, {r_l.info['nsteps']} steps, {r_l.info['nreject']} rejected; max "
+                 f"|q − q_tight| = {np.abs(r_l.x[:, :3] - tight.x[:, :3]).max():.1e} rad: fewer steps, more of them "
+                 f"rejected, little gained"))
+    # The floor: steps x cost per step, each part of a step timed in C at a state of the run.
+    k = t.size // 2
+    s_mid = np.r_[r.x[k] - np.asarray(x_ref(t[k])).ravel(), r.z[k]]
+    parts = [integ_c.step_costs(t[k], s_mid, plant.params) for _ in range(3)]
+    cost = {key: statistics.median(p[key] for p in parts) for key in parts[0]}
+    n_try, n_acc = r.info["nsteps"] + r.info["nreject"], r.info["nsteps"]
+    # A step: 5 evaluations of f (the first stage reuses the f the Jacobian call returns), an LU, 6 solves;
+    # an accepted one also the Jacobian at its end.
+    per_try = 5 * cost["f_ns"] + cost["lu_ns"] + 6 * cost["solve_ns"]
+    model = (n_try * per_try + (n_acc + 1) * cost["jacobian_ns"]) * 1e-9
+    rows.append(("headline floor: steps × cost per step, from the parts timed in C", model, None,
+                 f"{n_try} step attempts × (5 f at {cost['f_ns']:.0f} ns + LU {cost['lu_ns']:.0f} ns + 6 solves at "
+                 f"{cost['solve_ns']:.0f} ns) + {n_acc + 1} Jacobians [∂f/∂x, ∂f/∂t] at {cost['jacobian_ns']:.0f} ns; "
+                 f"the measured integration is {integ / model:.2f}× this (the rest: stage vectors, error norm, "
+                 f"dense output). The Jacobian is {cost['jacobian_ns'] / cost['f_ns']:.1f} f and "
+                 f"{100 * (n_acc + 1) * cost['jacobian_ns'] * 1e-9 / model:.0f} % of the floor"))
     # What a user would write by hand: solve_ivp with the generated numpy plant and the law as a callback,
-    # over the same 20 s (one run each: they take seconds).
+    # over the same 20 s, timed around the call (one run each: they take seconds).
     for method in ("LSODA", "BDF"):
-        r = simulate(plant, x0_eight, t, workload, backend="scipy", method=method, rtol=1e-6, atol=1e-9)
-        err = np.abs(r.x[:, :3] - tight.x[:, :3]).max()
-        ratio = r.wall_time / best
-        rows.append((f"20 s adaptive figure-eight, `solve_ivp` {method} (numpy plant RHS, law callback), rtol 1e-6",
-                     r.wall_time, None, f"one run; max |q − q_tight| = {err:.1e} rad; the RODAS4 row is "
-                                        f"{ratio:.0f}× faster{' (target 5000×: met)' if ratio >= 5000 else ' (target 5000×: **not met**)'}"))
+        t0 = time.perf_counter()
+        rs = simulate(plant, x0_eight, t, workload, backend="scipy", method=method, rtol=1e-6, atol=1e-9)
+        w = time.perf_counter() - t0
+        err = np.abs(rs.x[:, :3] - tight.x[:, :3]).max()
+        speedup = w / call
+        verdict = "met" if speedup >= 5000 else (
+            f"**not met**, short by {100 * (1 - speedup / 5000):.0f} %: 5000× needs the whole call in "
+            f"{fmt_time(w / 5000)}, {w / 5000 / integ:.2f}× the integration alone, so no saving outside the "
+            f"integrator reaches it; the integration itself would have to come down toward the floor above")
+        rows.append((f"baseline: 20 s adaptive figure-eight, `solve_ivp` {method} (numpy plant RHS, law callback), "
+                     "rtol 1e-6, the whole call", w, None,
+                     f"one run; max |q − q_tight| = {err:.1e} rad; the headline call is {speedup:.0f}× faster "
+                     f"(target 5000×: {verdict})"))
     return rows
 
 
@@ -332,13 +387,137 @@ def bench_ballplate_loops():
     rows = [("10 s of the AFL circle (reference check, graph, CVODES, diagnostics)", statistics.median(walls), 1.0,
              f"integration alone {run.wall_time * 1e3:.1f} ms")]
     spec = sweep_spec("ballplate-afl-circle")
+    old = run_sweep(spec, 1000, seed=0, chunk=250, progress=False, options={"backend": "casadi", "rtol": 1e-8,
+                                                                             "atol": 1e-10})
     r = run_sweep(spec, 1000, seed=0, chunk=250, progress=False)
-    rows.append(("1,000 Monte Carlo runs of 10 s of the circle (parameter ±20 %, offsets)", r.wall_time, 5.0,
-                 f"converged {100 * r.converged.mean():.0f} %"))
+    diff = np.nanmax(np.abs(r.values / old.values - 1))
+    rows.append(("1,000 Monte Carlo runs of 10 s of the circle (parameter ±20 %, offsets), RODAS4 batch", r.wall_time,
+                 min(5.0, old.wall_time), f"converged {100 * r.converged.mean():.0f} %; the mapped-CVODES baseline "
+                                          f"below is {old.wall_time / r.wall_time:.1f}× slower; metric within "
+                                          f"{diff:.1e} (relative) of it"))
+    rows.append(("baseline: the same 1,000 runs as one mapped CVODES call per chunk (rtol 1e-8)", old.wall_time, None,
+                 f"converged {100 * old.converged.mean():.0f} %"))
+    old = run_sweep(spec, 10_000, seed=1, chunk=1000, progress=False, options={"backend": "casadi", "rtol": 1e-8,
+                                                                               "atol": 1e-10})
     r = run_sweep(spec, 10_000, seed=1, chunk=1000, progress=False)
-    rows.append(("10⁴ closed-loop runs from random initial states", r.wall_time, 60.0,
-                 f"converged (error < 5 mm after 8 s) {100 * r.converged.mean():.1f} %"))
+    rows.append(("10⁴ closed-loop runs from random initial states, RODAS4 batch", r.wall_time, min(60.0, old.wall_time),
+                 f"converged (error < 5 mm after 8 s) {100 * r.converged.mean():.1f} %; mapped CVODES "
+                 f"{old.wall_time / r.wall_time:.1f}× slower"))
+    rows.append(("baseline: the same 10⁴ runs on mapped CVODES", old.wall_time, None,
+                 f"converged {100 * old.converged.mean():.1f} %"))
     return rows
+
+
+@section("Delta robot: Monte Carlo on every core")
+def bench_delta_sweep():
+    from dynagen.course.experiments.delta import _delta_sweep
+    from dynagen.course.slides import slide_figure_eight
+    from dynagen.simulate import simulate_batch
+    from dynagen.sweep import SweepSpec, run_sweep
+    from dynagen.systems.delta import AdaptiveBackstepping
+
+    # The course's adaptive figure-eight sweep (plant masses within +-20 %, joints offset up to 0.01 rad)
+    # over 20 s, on the output grid of the course's sweeps (10 ms).
+    parts = _delta_sweep(AdaptiveBackstepping, slide_figure_eight, 20.0, 1e-3)
+    spec = SweepSpec("delta-adaptive-figure8-20s", parts["build"], parts["sample"], parts["metric"],
+                     "rms_error_after_1s_m", parts["success"])
+    # The sweep's own tolerances (rtol 1e-4, atol q 1e-8 rad, q' 1e-6 rad/s, pi_hat 1e-6): its metric (the
+    # RMS Cartesian error after 1 s, about 2e-6 m) against tight runs is checked below on 8 runs.
+    opts = parts["options"]
+    plant, ctrl, t = spec.build()
+    x0, P = spec.sample(np.random.default_rng(0), 8, plant)
+    tight = simulate_batch(plant, x0, t, ctrl, params=P, rtol=1e-11, atol=1e-13)
+    m_tight = parts["metric"](tight, plant, ctrl)
+    rows = []
+    for label, o in (("the sweep's tolerances (rtol 1e-4, atol q 1e-8 rad, q' 1e-6 rad/s, π̂ 1e-6)", opts),
+                     ("the engine's default tolerances (rtol 1e-6, atol 1e-8)", None)):
+        tol = {"rtol": 1e-6, "atol": 1e-8} if o is None else {"rtol": o["rtol"], "atol": np.array(o["atol"])}
+        b = simulate_batch(plant, x0, t, ctrl, params=P, backend="rodas", coordinates="error", **tol)
+        m_err = np.abs(parts["metric"](b, plant, ctrl) / m_tight - 1).max()
+        q_err = np.abs(b.x[..., :3] - tight.x[..., :3]).max()
+        run_sweep(spec, 4, seed=9, chunk=4, progress=False, options=o)  # builds the library first
+        r = run_sweep(spec, 1000, seed=0, chunk=250, progress=False, options=o)
+        rows.append((f"1,000 runs × 20 s of the adaptive figure-eight, masses ±20 %, RODAS4 batch on "
+                     f"2 threads, {label}", r.wall_time, 5.0 if o else None,
+                     f"{1000 * 20 / r.wall_time:.0f} simulated s per s; metric within {m_err:.1e} (relative) and q "
+                     f"within {q_err:.1e} rad of tight runs (8 runs); converged {100 * r.converged.mean():.0f} %"))
+    return rows
+
+
+def _make_split(out) -> dict:
+    """Seconds of one in-process ``dynagen run --all`` spent in ``simulate`` and in ``plots.save``."""
+    import contextlib
+    import io
+
+    from dynagen import plots
+    from dynagen import simulate as sim
+    from dynagen.cli import main as cli
+
+    spent = {"simulate": 0.0, "plots": 0.0}
+    originals = {(sim, "simulate"): sim.simulate, (plots, "save"): plots.save}
+
+    def timed(fn, key):
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        return wrapper
+
+    sim.simulate = timed(originals[(sim, "simulate")], "simulate")  # track() calls it through the module
+    plots.save = timed(originals[(plots, "save")], "plots")
+    try:
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            # One process: the split is of CPU seconds (the timed runs above use every core).
+            cli(["run", "--all", "--jobs", "1", "--out", str(out)])
+        spent["total"] = time.perf_counter() - t0
+    finally:
+        for (mod, name), fn in originals.items():
+            setattr(mod, name, fn)
+    return spent
+
+
+@section("The course: `make`")
+def bench_make():
+    """``make`` is ``make derive`` (a no-op here) and ``dynagen run --all`` (every experiment, the report)."""
+    env = dict(os.environ, PYTHONHASHSEED="0")
+    with tempfile.TemporaryDirectory() as tmp:
+        # A first run builds (or loads) every experiment's compiled libraries into the cache, as the first
+        # `make` on a machine does; the timed runs are the ones after it.
+        t0 = time.perf_counter()
+        subprocess.run(DYNAGEN + ["run", "--all", "--out", tmp], check=True, capture_output=True, env=env)
+        first = time.perf_counter() - t0
+        t_run = wall(DYNAGEN + ["run", "--all", "--out", tmp], repeat=2, env=env)
+        out = subprocess.run(DYNAGEN + ["run", "--all", "--out", tmp], check=True, capture_output=True, text=True,
+                             env=env).stdout
+        split = _make_split(tmp)
+    t_derive = wall([PY, "-m", "dynagen.cli", "derive", "derivations", "derivations/examples", "--out", "generated",
+                     "--root", str(ROOT)], repeat=3, env=env)
+    import re
+
+    per = sorted(((float(s), n) for n, s in re.findall(r"\] (\S+) done in ([0-9.]+) s", out)), reverse=True)
+    top = ", ".join(f"{n} {s:.1f} s" for s, n in per[:4])
+    total = t_run + t_derive
+    verdict = "met" if total <= 15.0 else f"**missed by {total - 15.0:.1f} s**"
+    return [("`make` on a warm cache: no-op derive + `dynagen run --all` (every experiment, the report)", total, 15.0,
+             f"{verdict}; the experiments run on {_cores()} worker processes (`--jobs`, default the usable cores) "
+             f"and their own times add up to {sum(s for s, _ in per):.1f} s, the largest {top}. "
+             f"Of one run in one process (`--jobs 1`, {split['total']:.1f} s): {split['simulate']:.1f} s in `simulate` (graphs, code generation, "
+             f"integration, outputs), {split['plots']:.1f} s saving the PNG figures (`plots.save`: layout and "
+             f"rendering), {split['total'] - split['simulate'] - split['plots']:.1f} s the rest (the working volume's "
+             f"alpha-shape, excitation, identification, diagnostics, figure building)"),
+            ("no-op `dynagen derive` of every script", t_derive, None, ""),
+            ("the first `dynagen run --all` in this process's cache state", first, None,
+             "builds the compiled libraries it does not find in the cache")]
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def machine():

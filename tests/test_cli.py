@@ -9,7 +9,8 @@ import sys
 import pytest
 
 EXPECTED = ["delta-pd-step", "delta-pd-quintic", "delta-ct-circle", "delta-bs-circle", "delta-adaptive-circle",
-            "delta-adaptive-figure8", "delta-workspace", "ballplate-openloop", "ballplate-afl-circle",
+            "delta-adaptive-figure8", "delta-workspace", "delta-excitation", "delta-adaptive-excited",
+            "delta-identification", "ballplate-openloop", "ballplate-afl-circle",
             "ballplate-afl-figure8", "ballplate-pd-circle"]
 
 
@@ -131,3 +132,21 @@ def test_run_name_help_describes_the_experiment(how):
     for piece in ("delta-ct-circle", "knobs (--set NAME=VALUE):", "circle_z", "default -0.3 m", "kp",
                   "model parameters", "m_n", "one of casadi, compiled, rodas", "custom/"):
         assert piece in out.stdout, piece
+
+
+def test_runs_on_worker_processes_give_the_results_of_one_process(tmp_path):
+    names = ["delta-pd-quintic", "ballplate-openloop"]
+    one = dynagen("run", *names, "--jobs", "1", "--out", str(tmp_path / "one"))
+    two = dynagen("run", *names, "--jobs", "2", "--out", str(tmp_path / "two"))
+    assert one.returncode == 0, one.stderr
+    assert two.returncode == 0, two.stderr
+    timing = ("real_time_factor", "wall_time_s")
+    for name in names:
+        a, b = (json.loads((tmp_path / d / "results" / f"{name}.json").read_text()) for d in ("one", "two"))
+        assert {k: v for k, v in a["metrics"].items() if k not in timing} == \
+               {k: v for k, v in b["metrics"].items() if k not in timing}
+        assert a["figures"] == b["figures"] and a["text"].split("real-time")[0] == b["text"].split("real-time")[0]
+        # What a worker printed reaches the console, under its experiment's heading.
+        assert f"{name} done in" in two.stdout
+    durations = json.loads((tmp_path / "two" / ".durations.json").read_text())
+    assert sorted(durations) == sorted(names) and all(v > 0 for v in durations.values())

@@ -399,6 +399,7 @@ def test_figure_eight_excites_more_than_the_circle():
 
 
 def test_runtime_imports_no_sympy_or_jinja2():
-    code = ("import sys, dynagen.systems.delta, dynagen.course.experiments.delta; "
+    code = ("import sys, dynagen.systems.delta, dynagen.course.experiments.delta, dynagen.identification, "
+            "dynagen.systems.delta.exciting, dynagen.course.experiments.delta_identification, dynagen.sweep; "
             "heavy = [m for m in ('sympy', 'jinja2') if m in sys.modules]; assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -422,6 +422,11 @@ def test_working_volume_study_scores_the_solids(robot):
     assert hull["volume_m3"] > 1.2 * exact
     assert abs(alpha["volume_m3"] - exact) < 0.05 * exact
     assert alpha["false_inside"] + alpha["false_outside"] < hull["false_inside"]
+    # A volume built beforehand with the same samples and seed gives the same study, without building it again.
+    wv = robot.working_volume(samples=4000, seed=1, alpha=0.2)
+    assert working_volume_study(robot, seed=1, mc_points=20_000, alphas=(0.2,), volume=wv) == res
+    with pytest.raises(ValueError, match="alpha = alphas"):
+        working_volume_study(robot, alphas=(0.1,), volume=wv)
 
 
 # ------------------------------------------------------------------------------- the slides' claims

@@ -253,3 +253,78 @@ def test_rodas_library_follows_the_plant_not_its_name(cache):
     w = np.sqrt(3) / 2
     np.testing.assert_allclose(a.x[:, 0], np.cos(t), atol=1e-8)
     np.testing.assert_allclose(b.x[:, 0], np.exp(-t / 2) * (np.cos(w * t) + np.sin(w * t) / (2 * w)), atol=1e-8)
+
+
+@needs_cc
+def test_rodas_batch_equals_single_runs_and_cvodes(cache):
+    """simulate_batch on RODAS4 (error coordinates, parameter draws): each run is the single run's C code, so
+    the same numbers bit for bit (state, estimates and input); against a tight mapped-CVODES batch of the same
+    draws, the independent route, within the tolerance's reach."""
+    from dynagen.simulate import simulate, simulate_batch
+
+    plant, ctrl, x0 = _delta_workload(0.5)
+    t = np.linspace(0.0, 0.5, 51)
+    P = np.tile(plant.params, (3, 1))
+    P[1, plant.model.index("m_n")] *= 1.2
+    P[2, plant.model.index("m_c")] *= 0.8
+    x0s = np.tile(x0, (3, 1))
+    x0s[2, :3] -= 0.005
+    b = simulate_batch(plant, x0s, t, ctrl, params=P, backend="rodas", coordinates="error", rtol=1e-8, atol=1e-10,
+                       threads=2)
+    assert b.backend == "rodas" and b.ok.all() and b.u.shape == (3, 51, 3)
+    for k in range(3):
+        one = simulate(plant.model.with_params(P[k]), x0s[k], t, ctrl, backend="rodas", coordinates="error",
+                       rtol=1e-8, atol=1e-10)
+        np.testing.assert_array_equal(b.x[k], one.x)
+        np.testing.assert_array_equal(b.z[k], one.z)
+        np.testing.assert_array_equal(b.u[k], one.u)
+    ref = simulate_batch(plant, x0s, t, ctrl, params=P, rtol=1e-11, atol=1e-13)
+    assert ref.backend == "casadi" and ref.u is None
+    np.testing.assert_allclose(b.x, ref.x, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(b.z, ref.z, rtol=0, atol=1e-8)
+
+
+@needs_cc
+def test_rodas_batch_marks_a_diverging_run(cache):
+    """A run whose plant blows up (a negative-stiffness oscillator) is marked in ok and holds NaN; the other
+    runs are untouched."""
+    from dynagen.simulate import simulate_batch
+
+    t = np.linspace(0.0, 5.0, 51)
+    b = simulate_batch(_oscillator(), [1.0, 0.0], t, params=[[1.0], [-25.0]], backend="rodas", rtol=1e-10,
+                       atol=1e-12, max_state=1e3)
+    assert b.ok.tolist() == [True, False]
+    np.testing.assert_allclose(b.x[0, :, 0], np.cos(t), atol=1e-8)
+    assert np.isnan(b.x[1]).all() and np.isnan(b.u[1]).all()
+
+
+def test_batch_refuses_options_a_backend_cannot_honour():
+    from dynagen.simulate import simulate_batch
+
+    plant, t = _oscillator(), np.linspace(0, 1, 5)
+    with pytest.raises(ValueError, match="coordinates='error' in a batch needs backend='rodas'"):
+        simulate_batch(plant, [1.0, 0.0], t, coordinates="error")
+    with pytest.raises(ValueError, match="backend must be 'casadi', 'compiled' or 'rodas' for a batch, got 'scipy'"):
+        simulate_batch(plant, [1.0, 0.0], t, backend="scipy")
+    with pytest.raises(ValueError, match="per-state atol"):
+        simulate_batch(plant, [1.0, 0.0], t, atol=[1e-9, 1e-9])
+    with pytest.raises(ValueError, match="threads must be >= 1"):
+        simulate_batch(plant, [1.0, 0.0], t, threads=0)
+
+
+@needs_cc
+def test_rodas_outputs_refuse_what_they_cannot_compute(cache):
+    from dynagen.backends.rodas import compile_rodas
+
+    integ = compile_rodas(_exact_problem(), "no_outputs")
+    with pytest.raises(AttributeError, match="without an output function"):
+        integ.outputs([0.0, 1.0], np.zeros((2, 2)), [1.0])
+    t, x, p = casadi.SX.sym("t"), casadi.SX.sym("x", 3), casadi.SX.sym("p", 1)
+    with pytest.raises(ValueError, match="outputs must take the ode's"):
+        compile_rodas(_exact_problem(), "bad_outputs", outputs=casadi.Function("y", [t, x, p], [x]))
+    t2, x2 = casadi.SX.sym("t"), casadi.SX.sym("x", 2)
+    with_y = compile_rodas(_exact_problem(), "outputs", outputs=casadi.Function("y", [t2, x2, p], [x2 * t2, p + t2]))
+    y = with_y.outputs([0.5, 2.0], [[1.0, 2.0], [3.0, 4.0]], [7.0], threads=2)
+    np.testing.assert_array_equal(y, [[0.5, 1.0, 7.5], [6.0, 8.0, 9.0]])
+    with pytest.raises(ValueError, match=r"outputs takes t \(N,\), x \(N, 2\)"):
+        with_y.outputs([0.5, 2.0], [[1.0, 2.0]], [7.0])

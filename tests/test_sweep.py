@@ -62,3 +62,55 @@ def test_bad_sweep_arguments():
 def test_counts_below_one_are_refused_before_anything_runs(kwargs, message):
     with pytest.raises(ValueError, match=message):
         run_sweep(SPEC, progress=False, **kwargs)
+
+
+def test_sweep_options_are_resolved_once_and_refused_when_unknown():
+    from dynagen.sweep import DEFAULT_OPTIONS
+
+    res = run_sweep(SPEC, 2, seed=1, chunk=2, progress=False)
+    # The ball and plate's law has no reference state: RODAS4 in plant coordinates.
+    assert res.options == {**DEFAULT_OPTIONS, "coordinates": "plant"}
+    # The mapped-CVODES route (the engine before RODAS4 batches) gives the same metric to its tolerance.
+    old = run_sweep(SPEC, 2, seed=1, chunk=2, progress=False, options={"backend": "casadi", "rtol": 1e-8,
+                                                                       "atol": 1e-10})
+    assert old.options["backend"] == "casadi"
+    np.testing.assert_allclose(res.values, old.values, rtol=1e-4)
+    with pytest.raises(ValueError, match=r"unknown sweep option\(s\) \['method'\]"):
+        run_sweep(SPEC, 2, progress=False, options={"method": "BDF"})
+
+
+def test_a_sweep_refuses_to_mix_integrators_where_there_is_no_compiler(monkeypatch):
+    """Without a C compiler simulate_batch falls back from RODAS4 to CVODES with a warning; a sweep, whose
+    result records one set of options for every chunk and worker, stops instead, naming the host."""
+    import warnings
+
+    from dynagen.backends import compiled
+
+    monkeypatch.setattr(compiled, "find_compiler", lambda: None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", compiled.CompilerMissingWarning)
+        with pytest.raises(RuntimeError, match=r"asked for backend 'rodas', but .* ran 'compiled'"):
+            run_sweep(SPEC, 2, seed=1, chunk=2, progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["delta-ct-circle", "delta-bs-circle", "delta-adaptive-circle",
+                                  "delta-adaptive-figure8"])
+def test_delta_sweep_tolerances_keep_each_metric_close_to_a_tight_run(name):
+    """Each Delta sweep's options (its spec's) keep every run's metric within 1e-4 (relative; a sweep report
+    prints 4 digits) and q within 1e-7 rad of a tight CVODES run of the same draw."""
+    from dynagen.course.registry import sweep_spec
+    from dynagen.simulate import simulate_batch
+    from dynagen.sweep import _options
+
+    spec = sweep_spec(name)
+    plant, ctrl, t = loop = spec.build()
+    opts = _options(spec, loop, None)
+    assert opts["backend"] == "rodas" and opts["coordinates"] == "error" and len(opts["atol"]) == plant.nx + ctrl.nz
+    x0, P = spec.sample(np.random.default_rng(3), 3, plant)
+    fast = simulate_batch(plant, x0, t, ctrl, params=P, **{**opts, "atol": np.array(opts["atol"])})
+    tight = simulate_batch(plant, x0, t, ctrl, params=P, rtol=1e-11, atol=1e-13)
+    assert fast.ok.all() and tight.ok.all()
+    m_fast, m_tight = spec.metric(fast, plant, ctrl), spec.metric(tight, plant, ctrl)
+    np.testing.assert_allclose(m_fast, m_tight, rtol=1e-4)
+    assert np.abs(fast.x[..., :3] - tight.x[..., :3]).max() < 1e-7

@@ -6,7 +6,7 @@ Usage::
     dynagen list
     dynagen show NAME                      (or: dynagen run NAME --help)
     dynagen run NAME [NAME ...] [--set KNOB=VALUE ...] [--backend B] [--duration T] [--out out]
-    dynagen run --all [--out out] [--errata generated]
+    dynagen run --all [--out out] [--jobs J] [--errata generated]
     dynagen sweep NAME --samples N [--seed S] [--engine local|dask] [--address ADDR]
     dynagen report [--out out]
     dynagen errata [--generated DIR] [--check]
@@ -15,6 +15,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -144,20 +145,26 @@ def _cmd_run(args) -> int:
         print("dynagen run: --errata records the course's findings: only with --all and no changed settings",
               file=sys.stderr)
         return 2
+    args.jobs = args.jobs or _default_jobs()
     out = Path(args.out)
-    results = []
-    for k, name in enumerate(names, 1):
-        s = settings[name]
-        # A run at other settings goes where it cannot be taken for the course's results.
-        folder = out if s.is_default else out / "custom" / f"{name}--{s.slug()}"
+    # A run at other settings goes where it cannot be taken for the course's results.
+    folders = {name: out if settings[name].is_default else out / "custom" / f"{name}--{settings[name].slug()}"
+               for name in names}
+    for folder in folders.values():
         (folder / "results").mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
+    results = {}
+    durations = _read_durations(out)
+    runs = _run_experiments(reg, names, changes, folders, args.jobs, durations)
+    for k, (name, result, log, took) in enumerate(runs, 1):
+        durations[name] = round(took, 3)
+        s, folder = settings[name], folders[name]
         print(f"[{k}/{len(names)}] {name}" + ("" if s.is_default else f" with {s.changed}") + " ...", flush=True)
-        result = reg[name].run(folder, s)
+        if log:
+            print(log, end="" if log.endswith("\n") else "\n", flush=True)
         path = folder / "results" / f"{name}.json"
         result.to_json(path)
-        results.append(result)
-        print(f"[{k}/{len(names)}] {name} done in {time.perf_counter() - t0:.1f} s", flush=True)
+        results[name] = result
+        print(f"[{k}/{len(names)}] {name} done in {took:.1f} s", flush=True)
         for key in result.headline:
             if key in result.metrics:
                 floor = result.resolution.get(key)
@@ -169,15 +176,108 @@ def _cmd_run(args) -> int:
         for fig in result.figures:
             print(f"    wrote {folder / fig}")
         print(f"    report: {write_report(folder)}", flush=True)
+    _write_durations(out, durations)
     if args.errata:
         from .course.errata import write_errata, write_experiment_findings
 
         gen = Path(args.errata)
-        write_experiment_findings([f for r in results for f in r.findings], gen)
+        # Registry order, whatever order the runs finished in: the recorded findings do not depend on --jobs.
+        write_experiment_findings([f for n in names for f in results[n].findings], gen)
         for p in write_errata(gen):
             print(f"errata: wrote {p}")
         print(f"errata: {gen / 'errata.md'}")
     return 0
+
+
+def _run_batch(batch):
+    """Run ``batch = [(name, changes, folder), ...]`` in this process, in order; each result with what it printed.
+
+    Module-level so that a worker process can run it (``dynagen run --jobs``).
+    """
+    import contextlib
+    import io
+
+    from .course.registry import registry
+
+    reg = registry()
+    done = []
+    for name, changes, folder in batch:
+        buf = io.StringIO()
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(buf):
+            result = reg[name].run(Path(folder), reg[name].settings(changes))
+        done.append((name, result, buf.getvalue(), time.perf_counter() - t0))
+    return done
+
+
+_DURATIONS = ".durations.json"
+
+
+def _read_durations(out: Path) -> dict:
+    """Seconds each experiment took when it last ran into ``out`` (only used to order the runs)."""
+    import json
+
+    try:
+        data = json.loads((out / _DURATIONS).read_text())
+    except (OSError, ValueError):
+        return {}
+    return {k: float(v) for k, v in data.items() if isinstance(v, (int, float))} if isinstance(data, dict) else {}
+
+
+def _write_durations(out: Path, durations: dict) -> None:
+    import json
+
+    (out / _DURATIONS).write_text(json.dumps(dict(sorted(durations.items())), indent=1) + "\n")
+
+
+def _run_experiments(reg, names, changes, folders, jobs: int, durations=None):
+    """Yield ``(name, result, log, seconds)`` per experiment: in this process, printing as it runs, with
+    ``jobs == 1`` (or one batch); else on ``jobs`` worker processes, each result as its batch finishes.
+
+    Experiments that share an in-process result (:attr:`dynagen.course.registry.Experiment.shares`) form one
+    batch, so it is computed once; every other experiment is a batch of its own. On workers the batches
+    start longest first, by the seconds they took last time (``durations``; a batch never timed counts as
+    long), so that no long one starts last and runs alone. The order changes when a result arrives, never
+    what it is.
+    """
+    batches, shared = [], {}
+    for name in names:
+        key = reg[name].shares
+        if key and key in shared:
+            shared[key].append((name, changes, str(folders[name])))
+            continue
+        batches.append([(name, changes, str(folders[name]))])
+        if key:
+            shared[key] = batches[-1]
+    jobs = min(jobs, len(batches))
+    if jobs <= 1:
+        for batch in batches:
+            for name, ch, folder in batch:
+                t0 = time.perf_counter()
+                result = reg[name].run(Path(folder), reg[name].settings(ch))
+                yield name, result, "", time.perf_counter() - t0
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    # fork where there is one: a worker starts in milliseconds with the registry already imported. No
+    # thread has been started yet in this process (the runs start theirs inside the workers).
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    durations = durations or {}
+    order = sorted(batches, key=lambda b: (-sum(durations.get(name, math.inf) for name, _, _ in b), -len(b)))
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context(method)) as pool:
+        futures = [pool.submit(_run_batch, batch) for batch in order]
+        for fut in as_completed(futures):
+            yield from fut.result()
+
+
+def _default_jobs() -> int:
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def _cmd_errata(args) -> int:
@@ -244,6 +344,8 @@ def main(argv=None) -> int:
     run.add_argument("--backend", default=None, help="simulation backend (same as --set backend=B)")
     run.add_argument("--duration", default=None, help="simulated time [s] (same as --set duration=T)")
     run.add_argument("--out", default="out", help="output folder (default: out)")
+    run.add_argument("--jobs", type=_positive_int, default=None,
+                     help="experiments run at once in worker processes (default: the cores this process may use)")
     run.add_argument("--errata", default=None, metavar="DIR",
                      help="with --all at the course's settings: record the experiments' findings in DIR and "
                           "rewrite DIR/errata.md (make uses generated/)")

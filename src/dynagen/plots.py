@@ -20,14 +20,80 @@ def figure(nrows=1, ncols=1, **kw):
     return plt.subplots(nrows, ncols, squeeze=False, **kw)
 
 
+#: Points a plotted line keeps at most (see :func:`_thin`): far more than a 110 dpi figure has pixels across.
+MAX_LINE_POINTS = 4000
+
+
+def _envelope(y, bins: int) -> np.ndarray:
+    """Indices of the minimum and maximum of ``y`` in each of ``bins`` consecutive runs, first and last kept."""
+    n = y.size
+    k = -(-n // bins)
+    padded = np.concatenate([y, np.full(bins * k - n, y[-1])]).reshape(bins, k)
+    base = np.arange(bins) * k
+    idx = np.concatenate([[0, n - 1], base + padded.argmin(axis=1), base + padded.argmax(axis=1)])
+    return np.unique(np.minimum(idx, n - 1))
+
+
+def _thin(fig, max_points: int = MAX_LINE_POINTS) -> None:
+    """Replace each long line of ``fig`` by its min-max envelope over runs of consecutive samples.
+
+    A 20 s run on a 1 ms grid is 20,001 points per line, about 30 per pixel column: drawing them, and the
+    legend's search for a free corner, cost most of a figure's time. The envelope keeps every run's
+    extremes (of y on a 2-D line, of each coordinate on a 3-D one; so every peak and the axis limits) and
+    the line's ends, in their order, so the picture is the same; the results and metrics never see it.
+    2-D lines that are not monotone in x, lines with non-finite values and lines drawn with markers (every
+    point is meant) are left as they are.
+    """
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            if line.get_marker() not in ("", "None", None, " "):
+                continue
+            three_d = hasattr(line, "get_data_3d")
+            data = [np.asarray(v, dtype=float) for v in (line.get_data_3d() if three_d else line.get_data(orig=True))]
+            n = data[0].size
+            if n <= max_points or any(v.shape != (n,) or not np.isfinite(v).all() for v in data):
+                continue
+            if three_d:
+                keep = np.unique(np.concatenate([_envelope(v, max_points // 6) for v in data]))
+                line.set_data_3d(*(v[keep] for v in data))
+            elif np.all(np.diff(data[0]) >= 0):
+                keep = _envelope(data[1], max_points // 2)
+                line.set_data(data[0][keep], data[1][keep])
+
+
+def _layout(fig) -> None:
+    """Margins and gaps fixed in inches: room for tick labels and an axis label on the left and below, a
+    title above, and between the panels of a grid.
+
+    ``tight_layout`` measures every text on the figure first and so doubles the time of a save (measured on a
+    4-panel figure: 0.50 s against 0.24 s); these figures share one style, so fixed room serves them.
+    """
+    axes = [ax for ax in fig.axes if hasattr(ax, "get_subplotspec") and ax.get_subplotspec() is not None]
+    if not axes:
+        return
+    grid = axes[0].get_subplotspec().get_gridspec()
+    nrows, ncols = grid.nrows, grid.ncols
+    w, h = fig.get_size_inches()
+    left, right, bottom, top = 0.95, 0.3, 0.6, 0.45
+    # Between rows: the x tick labels (and a title) of the row above, unless the rows share x.
+    shared = all(len(ax.get_shared_x_axes().get_siblings(ax)) > 1 for ax in axes) and nrows > 1
+    vgap, hgap = (0.35 if shared else 0.75), 1.05
+    cell_h = (h - bottom - top - (nrows - 1) * vgap) / nrows
+    cell_w = (w - left - right - (ncols - 1) * hgap) / ncols
+    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
+                        hspace=vgap / cell_h if nrows > 1 else 0.2, wspace=hgap / cell_w if ncols > 1 else 0.2)
+
+
 def save(fig, path: Path):
     """Write ``fig`` to ``path`` (PNG) and close it."""
     import matplotlib.pyplot as plt
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, metadata={"Software": None})
+    _thin(fig)
+    _layout(fig)
+    # Compression level 1: a third of the encoding time of the default 6, for files about 1.3 times larger.
+    fig.savefig(path, dpi=110, metadata={"Software": None}, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     return path
 

@@ -32,11 +32,28 @@ the scipy backend in its right-hand side); an exception raised while the
 scipy backend evaluates the right-hand side becomes a :class:`SimulationError`
 too. A plant's parameters are validated by its model's ``check_params`` when
 the plant is built, a batch's before anything is integrated.
+
+What a run reports besides the integrated state (the plant state with the
+reference added back, the controller's input ``u`` on the grid) is computed
+over the whole grid by compiled code: with ``"rodas"`` inside the same library
+as the integrator, by a helper thread while the integration runs
+(:meth:`dynagen.backends.rodas.RodasIntegrator.integrate_outputs`), with
+``"compiled"`` by a compiled loop over the grid; ``"casadi"``, which asks for
+no compiler, maps it on CasADi's virtual machine. What a call builds (the
+loop's graph, its libraries, the CVODES integrator of a grid) is kept on the
+controller, whose settings are fixed once it is built, keyed on everything
+else it depends on: the plant's dynamics function and parameter count, the
+coordinates, ``max_state`` for the guarded loop, the grid and tolerances for an
+integrator, and for a compiled library the compiler and cache folder asked for
+in the environment; the libraries themselves are cached on disk by the hash of
+their source, compiler, flags and CPU (:mod:`dynagen.backends.compiled`).
 """
 
 from __future__ import annotations
 
+import os
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import casadi
@@ -227,7 +244,8 @@ class SimulationResult:
         Parameters
         ----------
         transient : float
-            RMS and max are taken over ``t >= t[0] + transient`` [s].
+            RMS and max are taken over ``t >= t[0] + transient`` [s]; the RMS is a time average over that
+            window (trapezoid on the grid, :func:`dynagen.metrics.time_rms`), not a mean over samples.
         settle_tol : float, optional
             Also the settling time: the last time ``|y - y_ref|`` exceeds it [s] (NaN if not settled).
 
@@ -239,7 +257,12 @@ class SimulationResult:
         """
         err = self.error_norm
         keep = self.t >= self.t[0] + transient
-        out = {"rms_error": float(np.sqrt(np.mean(err[keep] ** 2))), "max_error": float(err[keep].max()),
+        from .metrics import time_rms
+
+        t0 = self.t[0] + transient
+        if not t0 < self.t[-1]:
+            raise ValueError(f"transient {transient:g} s leaves no window of the run [{self.t[0]:g}, {self.t[-1]:g}] s")
+        out = {"rms_error": time_rms(self.t, err, (t0, self.t[-1])), "max_error": float(err[keep].max()),
                "final_error": float(err[-1]), "peak_input": float(np.abs(self.u).max()) if self.u.size else 0.0,
                "real_time_factor": self.real_time_factor}
         if settle_tol is not None:
@@ -285,12 +308,22 @@ def _describe(s, labels) -> str:
     return f"{head}; state {np.array2string(s, precision=4, max_line_width=10_000)}"
 
 
-def _check_states(t, x, max_state, labels=()):
-    bad = ~np.isfinite(x).all(axis=1) | (np.abs(x).max(axis=1) > max_state)
+def _check_states(t, x, max_state, labels=(), z=None):
+    """Refuse a trajectory (plant states ``x`` (N, nx), controller states ``z`` (N, nz)) that is non-finite or
+    passes ``max_state`` at some grid time, naming the first one."""
+    # One reduction over the whole array decides the common case (NaN propagates through max, inf is past
+    # any limit); the row-by-row search runs only for a trajectory that fails.
+    parts = [a for a in (x, z) if a is not None and a.size]
+    if all(np.abs(a).max() <= max_state for a in parts):
+        return
+    bad = np.zeros(t.size, dtype=bool)
+    for a in parts:
+        bad |= ~(np.abs(a).max(axis=1) <= max_state)
     if bad.any():
         k = int(np.argmax(bad))
+        state = x[k] if z is None else np.concatenate([x[k], z[k]])
         raise SimulationError(f"state diverged at t = {t[k]:.6g} s (first output time past the limit {max_state:g}): "
-                              f"{_describe(x[k], labels)}")
+                              f"{_describe(state, labels)}")
 
 
 def simulate(plant: Plant, x0, t, controller=None, *, backend: str = "casadi", rtol: float = 1e-8,
@@ -420,7 +453,8 @@ def track(plant, controller, t, x0=None, **options) -> SimulationResult:
 
 
 def _loop_expressions(plant: Plant, ctrl: Controller, coordinates: str):
-    """Symbols ``(t, s, p)``, the closed-loop ``ds/dt`` and the reference ``x_r(t)`` added back to ``s``.
+    """Symbols ``(t, s, p)``, the closed-loop ``ds/dt``, the reference ``x_r(t)`` added back to ``s``, and the
+    expressions ``(x, u)`` of the plant state and the controller's input in terms of ``(t, s)``.
 
     ``s = (x, z)`` in plant coordinates, ``s = (x - x_r(t), z)`` in error coordinates.
     """
@@ -442,7 +476,7 @@ def _loop_expressions(plant: Plant, ctrl: Controller, coordinates: str):
     x = xs + xr
     u, zdot = ctrl.casadi_function()(tt, x, z)
     ode = casadi.cse(casadi.vertcat(plant.f_casadi(x, u, p) - dxr, zdot))
-    return tt, casadi.vertcat(xs, z), p, ode, casadi.Function("x_ref", [tt], [xr])
+    return tt, casadi.vertcat(xs, z), p, ode, casadi.Function("x_ref", [tt], [xr]), (x, u)
 
 
 def _to_plant(ctrl_ref: casadi.Function, t, traj, nx):
@@ -471,7 +505,7 @@ def closed_loop_dae(plant: Plant, ctrl: Controller, name: str = "closed_loop",
 
 def _loop_dae(plant, ctrl, name, compiled, coordinates, max_state=None):
     """:func:`closed_loop_dae` together with the reference ``x_r(t)`` its state is measured from."""
-    tt, s, p, ode, x_ref = _loop_expressions(plant, ctrl, coordinates)
+    tt, s, p, ode, x_ref, _ = _loop_expressions(plant, ctrl, coordinates)
     if max_state is not None and np.isfinite(max_state):
         # Divergence was looked for on the output grid only, after the integration: CVODES followed a
         # blow-up for up to max_num_steps steps per output interval (tens of seconds) before it failed.
@@ -510,31 +544,120 @@ def _initial(plant, ctrl, x0, t, x_ref):
     return s0
 
 
-def _finish(plant, ctrl, t, traj, backend, wall, info, max_state):
-    _check_states(t, traj, max_state, _state_labels(plant, ctrl.nz))
-    law = ctrl.casadi_function().map(t.size)
-    uu, _ = law(t.reshape(1, -1), traj[:, :plant.nx].T, traj[:, plant.nx:].T)
-    return SimulationResult(t, traj[:, :plant.nx], np.asarray(uu).T, traj[:, plant.nx:], backend, wall, info)
+def _build_key() -> tuple:
+    """What a compiled artefact kept on a controller depends on besides the loop itself: the compiler asked
+    for and the cache folder, both read from the environment (``$CC``; ``$DYNAGEN_CACHE``, ``$XDG_CACHE_HOME``,
+    ``$HOME``, see :func:`dynagen.backends.compiled.cache_dir`), so that a changed one builds or loads anew
+    instead of reusing a library built otherwise."""
+    env = os.environ
+    return env.get("CC"), env.get("DYNAGEN_CACHE"), env.get("XDG_CACHE_HOME"), env.get("HOME")
+
+
+def _cached(ctrl, what: str, key, build, size: int | None = None):
+    """``build()`` kept on the controller under ``(what, key)``: its settings are fixed once it is built, so
+    what is derived from it and from ``key`` (which names everything else it depends on) stays valid.
+
+    With ``size`` the cache keeps the ``size`` most recently used entries of that kind (integrators built
+    for one grid each), so a loop over many grids does not keep them all alive.
+    """
+    cache = ctrl.__dict__.setdefault("_dynagen_cache", {}).setdefault(what, OrderedDict())
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    value = cache[key] = build()
+    if size is not None:
+        while len(cache) > size:
+            cache.popitem(last=False)
+    return value
+
+
+def _grid_outputs_function(plant, ctrl, coordinates) -> casadi.Function:
+    """``(t, s, p) -> (x, u)``: the plant state (the reference added back in error coordinates) and the
+    controller's input at one grid point of an integrated trajectory ``s = (x or x - x_r, z)``."""
+    tt, s, p, _, _, (x, u) = _loop_expressions(plant, ctrl, coordinates)
+    return casadi.Function("grid_outputs", [tt, s, p], casadi.cse([casadi.densify(x), casadi.densify(u)]),
+                           ["t", "s", "p"], ["x", "u"])
+
+
+def _grid_outputs(plant, ctrl, coordinates, compiled: bool):
+    """A callable ``(t (N,), traj (N, nx + nz), p) -> (x (N, nx), u (N, nu))`` over a whole grid, built once per
+    loop: a compiled, threaded C loop (:func:`dynagen.backends.compiled.compile_batch`) for the compiled
+    backends, ``map`` on CasADi's virtual machine (one mapped function per grid size) otherwise."""
+    key = (plant.f_casadi, plant.params.size, coordinates, compiled) + (_build_key() if compiled else ())
+
+    def build():
+        fn = _grid_outputs_function(plant, ctrl, coordinates)
+        if compiled:
+            from .backends.compiled import compile_batch
+
+            # One thread: an OpenMP loop over a 2001-point grid waits at its end for a second thread whose
+            # core may be busy with another process (measured: 0.83 ms against 0.70 ms on one thread).
+            batch = compile_batch(fn, f"{plant.name}_{ctrl.name}_{coordinates}_grid_outputs", threads=1)
+            return lambda t, traj, p: batch(t.reshape(-1, 1), traj, p)
+
+        def vm(t, traj, p):
+            mapped = _cached(ctrl, "grid_outputs_map", (key, t.size), lambda: fn.map(t.size), size=4)
+            x, u = mapped(t.reshape(1, -1), traj.T, p)
+            return np.asarray(x).T, np.asarray(u).T
+
+        return vm
+
+    return _cached(ctrl, "grid_outputs", key, build)
+
+
+def _result(plant, ctrl, t, x, z, u, backend, wall, info, max_state):
+    _check_states(t, x, max_state, _state_labels(plant, ctrl.nz), z)
+    return SimulationResult(t, x, u, z, backend, wall, info)
 
 
 def rodas_integrator(plant: Plant, ctrl: Controller, coordinates: str = "plant"):
     """The closed loop's compiled RODAS4 integrator (:class:`dynagen.backends.rodas.RodasIntegrator`) and ``x_r``.
 
-    Built once per controller, plant dynamics function and coordinates, and cached on disk by the C
-    source's hash; ``(None, x_ref)`` without a C compiler. The controller's settings are fixed once it is
-    built (:class:`dynagen.control.Controller`), so the loop is determined by the plant's CasADi dynamics
-    function (the object itself is the key: a torque-input and an acceleration-input plant, or two
-    user plants of one name, never share a library) and the coordinates.
+    Built once per controller, plant dynamics function, coordinates, compiler and cache folder, and cached
+    on disk by the C source's hash; ``(None, x_ref)`` without a C compiler. The controller's settings are
+    fixed once it is built (:class:`dynagen.control.Controller`), so the loop is determined by the plant's
+    CasADi dynamics function (the object itself is the key: a torque-input and an acceleration-input plant,
+    or two user plants of one name, never share a library) and the coordinates. The library also holds the
+    loop's grid outputs ``(t, s, p) -> (x, u)`` (:meth:`~dynagen.backends.rodas.RodasIntegrator.outputs`):
+    the plant state with the reference added back and the controller's input, so that a run's whole
+    post-processing is one more C call over the grid.
     """
     from .backends.rodas import compile_rodas
 
-    cache = ctrl.__dict__.setdefault("_rodas", {})
-    key = (plant.f_casadi, plant.params.size, coordinates)
-    if key not in cache:
-        tt, s, p, ode, x_ref = _loop_expressions(plant, ctrl, coordinates)
+    def build():
+        tt, s, p, ode, x_ref, _ = _loop_expressions(plant, ctrl, coordinates)
         fn = casadi.Function("closed_loop", [tt, s, p], [ode])
-        cache[key] = (compile_rodas(fn, f"{plant.name}_{ctrl.name}_{coordinates}"), x_ref)
-    return cache[key]
+        post = _grid_outputs_function(plant, ctrl, coordinates)
+        return compile_rodas(fn, f"{plant.name}_{ctrl.name}_{coordinates}", outputs=post), x_ref
+
+    return _cached(ctrl, "rodas", (plant.f_casadi, plant.params.size, coordinates) + _build_key(), build)
+
+
+def _output_threads() -> int:
+    """2 when a second core is idle at this moment (the helper thread of
+    :meth:`~dynagen.backends.rodas.RodasIntegrator.integrate_outputs` then computes the grid outputs while the
+    integration runs), else 1 (after the integration, on this thread).
+
+    A helper on a core that another process keeps busy costs more than it saves (it takes time from the
+    integrator, measured 3.9 against 3.6 ms on the Delta's headline run with both cores loaded, against 2.9
+    ms with one idle), so the choice is made per call, from the number of tasks running now
+    (``/proc/loadavg``, this one included) against the cores this process may use. The numbers are the same
+    either way; only where they are computed changes.
+    """
+    from .backends.compiled import default_threads
+
+    cores = default_threads()
+    if cores < 2:
+        return 1
+    try:
+        fd = os.open("/proc/loadavg", os.O_RDONLY)
+        try:
+            running = int(os.read(fd, 128).split()[3].split(b"/")[0])
+        finally:
+            os.close(fd)
+    except (OSError, ValueError, IndexError):
+        return 2 if os.getloadavg()[0] < cores - 1 else 1  # the 1-minute average where /proc is not there
+    return 2 if running < cores else 1
 
 
 def _simulate_rodas(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, coordinates):
@@ -545,10 +668,11 @@ def _simulate_rodas(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, co
     if integ is None:
         return None
     s0 = _initial(plant, ctrl, x0, t, x_ref)
-    t0 = time.perf_counter()
     try:
-        traj, info = integ.integrate(s0, plant.params, t, rtol=rtol, atol=atol, max_steps=max_num_steps,
-                                     max_state=max_state)
+        # The grid outputs (x with the reference added back, u) are computed alongside, on a second thread
+        # where there is a second core; wall_time is the integration's own, timed in C.
+        traj, y, info = integ.integrate_outputs(s0, plant.params, t, threads=_output_threads(), rtol=rtol, atol=atol,
+                                                max_steps=max_num_steps, max_state=max_state)
     except RodasError as exc:
         where = ""
         if exc.state is not None:
@@ -556,19 +680,32 @@ def _simulate_rodas(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, co
             where = (f"; at the last output time before, t = {exc.state_time:.6g} s: "
                      f"{_describe(state, _state_labels(plant, ctrl.nz))}")
         raise SimulationError(f"{exc}{where}") from exc
-    wall = time.perf_counter() - t0
-    return _finish(plant, ctrl, t, _to_plant(x_ref, t, traj, plant.nx), "rodas", wall, info, max_state)
+    wall = info.pop("integration_s")
+    nx = plant.nx
+    return _result(plant, ctrl, t, y[:, :nx], traj[:, nx:], y[:, nx:], "rodas", wall, info, max_state)
+
+
+def _cvodes(plant, ctrl, t, dae, rtol, atol, max_num_steps):
+    """The whole-horizon CVODES integrator of ``dae`` on the grid ``t`` and its options, kept on the controller
+    for the four most recent grids and settings."""
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "regularity_check": True}
+    key = (dae, t.tobytes(), float(rtol), float(atol), int(max_num_steps))
+    # regularity_check makes CVODES stop at the first NaN/Inf (and so at max_state) instead of shrinking its
+    # step forever.
+    F = _cached(ctrl, "cvodes", key, lambda: casadi.integrator("closed_loop", "cvodes", dae, float(t[0]),
+                                                               t[1:].tolist(), opts), size=4)
+    return F, opts
 
 
 def _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, compiled=False,
                      coordinates="plant"):
     _need_controller(ctrl, "compiled" if compiled else "casadi")
-    dae, x_ref = _loop_dae(plant, ctrl, "closed_loop", compiled, coordinates, max_state)
+    key = (plant.f_casadi, plant.params.size, coordinates, compiled, float(max_state)) + (
+        _build_key() if compiled else ())
+    dae, x_ref = _cached(ctrl, "dae", key,
+                         lambda: _loop_dae(plant, ctrl, "closed_loop", compiled, coordinates, max_state))
     backend = "compiled" if dae.class_name() == "External" else "casadi"
-    # regularity_check makes CVODES stop at the first NaN/Inf (and so at max_state) instead of shrinking its
-    # step forever.
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "regularity_check": True}
-    F = casadi.integrator("closed_loop", "cvodes", dae, float(t[0]), t[1:].tolist(), opts)
+    F, opts = _cvodes(plant, ctrl, t, dae, rtol, atol, max_num_steps)
     s0 = _initial(plant, ctrl, x0, t, x_ref)
     t0 = time.perf_counter()
     try:
@@ -577,10 +714,13 @@ def _simulate_casadi(plant, x0, t, ctrl, rtol, atol, max_state, max_num_steps, c
         raise SimulationError(_locate_failure(F, exc, s0, plant, ctrl, t, opts, dae, x_ref, max_state,
                                                coordinates)) from exc
     wall = time.perf_counter() - t0
-    traj = _to_plant(x_ref, t, np.vstack([s0, sf]), plant.nx)
+    traj = np.vstack([s0, sf])
     stats = F.stats()
     info = {k: stats.get(k) for k in ("nsteps", "nfevals", "nlinsetups", "netfails")}
-    return _finish(plant, ctrl, t, traj, backend, wall, info, max_state)
+    # The post-processing runs where the loop does: compiled over the grid for the compiled backend, on the
+    # virtual machine for the casadi backend (which asks for no compiler).
+    x, u = _grid_outputs(plant, ctrl, coordinates, backend == "compiled")(t, traj, plant.params)
+    return _result(plant, ctrl, t, x, traj[:, plant.nx:], u, backend, wall, info, max_state)
 
 
 #: What CVODES' return flags mean for a closed loop (the flag is the end of CasADi's message).
@@ -744,6 +884,10 @@ class BatchResult:
     ok : ndarray of bool, shape (B,)
         Runs that stayed finite and below ``max_state``.
     wall_time : float
+    u : ndarray, shape (B, N, nu), or None
+        The controller's input along each run (the ``"rodas"`` backend computes it with the run; None for
+        the CVODES backends).
+    backend : str
     """
 
     t: np.ndarray
@@ -752,6 +896,8 @@ class BatchResult:
     params: np.ndarray
     ok: np.ndarray
     wall_time: float
+    u: np.ndarray | None = None
+    backend: str = "casadi"
 
 
 def batch_integrator(plant: Plant, ctrl: Controller, t, *, rtol=1e-8, atol=1e-10, max_num_steps=1_000_000,
@@ -768,8 +914,9 @@ def batch_integrator(plant: Plant, ctrl: Controller, t, *, rtol=1e-8, atol=1e-10
 
 def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e-8, atol=1e-10,
                    max_state=1e6, threads: int = 2, compiled=False, chunk: int | None = None,
-                   progress=None) -> BatchResult:
-    """Integrate many initial states and/or plant parameter draws with one mapped CVODES function.
+                   progress=None, backend: str | None = None, coordinates: str = "plant",
+                   max_num_steps: int = 1_000_000) -> BatchResult:
+    """Integrate many initial states and/or plant parameter draws of one closed loop.
 
     Parameters
     ----------
@@ -782,10 +929,26 @@ def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e
     params : array_like, shape (B, n_params), optional
         True plant parameters per run (default: the plant's, for every run), validated through the
         model's ``check_params`` before anything is integrated.
+    rtol : float
+    atol : float or array_like, shape (nx + nz,)
+        Per state with ``backend="rodas"`` only.
     threads : int
-        ``casadi.Function.map`` threads.
+        Runs integrated at once: ``casadi.Function.map`` threads (CVODES), or threads each running whole
+        runs of the compiled RODAS4 integrator (which releases the GIL).
+    compiled : bool
+        CVODES on the closed loop compiled to C (the ``backend`` of this call when ``backend`` is None).
     chunk : int, optional
-        Runs per mapped call (default: all); with ``progress`` a callback ``progress(done, total)``.
+        Runs per call (default: all); with ``progress`` a callback ``progress(done, total)``.
+    backend : {"casadi", "compiled", "rodas"}, optional
+        ``"rodas"``: every run is one C call of the compiled RODAS4 integrator
+        (:meth:`dynagen.backends.rodas.RodasIntegrator.integrate_batch`) and its grid outputs (the plant
+        state, the input) another, the runs spread over ``threads`` threads; falls back to ``"compiled"``
+        with a warning without a C compiler. Default: ``"compiled"`` if ``compiled`` else ``"casadi"``
+        (one mapped CVODES call per chunk).
+    coordinates : {"plant", "error"}
+        As in :func:`simulate`; ``"error"`` needs ``backend="rodas"``.
+    max_num_steps : int
+        Step limit per run (CVODES: per output interval).
 
     Returns
     -------
@@ -797,10 +960,22 @@ def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e
     ------
     ValueError
         If a run's parameters are refused by the model's ``check_params`` (naming the run and the
-        parameter), or the shapes do not fit.
+        parameter), or the shapes or options do not fit.
     """
     plant = as_plant(plant)
     ctrl = _as_controller(controller, plant)
+    backend = ("compiled" if compiled else "casadi") if backend is None else backend
+    if backend not in ("casadi", "compiled", "rodas"):
+        raise ValueError(f"backend must be 'casadi', 'compiled' or 'rodas' for a batch, got {backend!r}")
+    if coordinates not in ("plant", "error"):
+        raise ValueError(f"coordinates must be 'plant' or 'error', got {coordinates!r}")
+    if coordinates == "error" and backend != "rodas":
+        raise ValueError(f"coordinates='error' in a batch needs backend='rodas', got backend={backend!r}")
+    if np.ndim(atol) and backend != "rodas":
+        raise ValueError(f"a per-state atol (shape {np.shape(atol)}) needs backend='rodas'; {backend!r} takes a "
+                         "scalar")
+    if threads < 1:
+        raise ValueError(f"threads must be >= 1, got {threads}")
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 2 or not np.isfinite(t).all() or not np.all(np.diff(t) > 0):
         raise ValueError(f"t must be an increasing 1-D grid of at least 2 finite times, got shape {t.shape}"
@@ -814,9 +989,17 @@ def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e
         raise ValueError(f"{x0.shape[0]} initial states and {P.shape[0]} parameter vectors do not broadcast")
     x0 = np.broadcast_to(x0, (B, plant.nx))
     P = np.broadcast_to(P, (B, plant.params.size))
-    s0 = np.hstack([x0, np.tile(ctrl.initial_state(), (B, 1))])
-    F = batch_integrator(plant, ctrl, t, rtol=rtol, atol=atol, compiled=compiled, max_state=max_state)
     chunk = chunk or B
+    if backend == "rodas":
+        _need_controller(ctrl, "rodas")
+        integ, x_ref = rodas_integrator(plant, ctrl, coordinates)
+        if integ is not None:
+            return _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, threads, chunk,
+                                progress, max_num_steps)
+        backend = "compiled"  # compile_rodas has warned that there is no C compiler
+    s0 = np.hstack([x0, np.tile(ctrl.initial_state(), (B, 1))])
+    F = batch_integrator(plant, ctrl, t, rtol=rtol, atol=atol, compiled=backend == "compiled", max_state=max_state,
+                         max_num_steps=max_num_steps)
     ns = plant.nx + ctrl.nz
     out = np.full((B, t.size, ns), np.nan)
     ok = np.ones(B, dtype=bool)
@@ -843,4 +1026,35 @@ def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e
     wall = time.perf_counter() - t0
     bad = ~np.isfinite(out).all(axis=(1, 2)) | (np.abs(np.nan_to_num(out)).max(axis=(1, 2)) > max_state)
     ok &= ~bad
-    return BatchResult(t, out[..., :plant.nx], out[..., plant.nx:], np.array(P), ok, wall)
+    return BatchResult(t, out[..., :plant.nx], out[..., plant.nx:], np.array(P), ok, wall, None, backend)
+
+
+def _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, threads, chunk, progress,
+                 max_num_steps):
+    """The runs of :func:`simulate_batch` on the compiled RODAS4 integrator, ``chunk`` at a time."""
+    B, nx = x0.shape
+    s0 = np.hstack([x0, np.tile(ctrl.initial_state(), (B, 1))])
+    if x_ref.sparsity_out(0).nnz():
+        s0[:, :nx] -= np.asarray(x_ref(t[0])).ravel()
+    ns, nu = nx + ctrl.nz, integ.ny - nx
+    x = np.full((B, t.size, nx), np.nan)
+    z = np.full((B, t.size, ns - nx), np.nan)
+    u = np.full((B, t.size, nu), np.nan)
+    ok = np.zeros(B, dtype=bool)
+    t0 = time.perf_counter()
+    for start in range(0, B, chunk):
+        stop = min(B, start + chunk)
+        traj, y, ok_k, _ = integ.integrate_batch(s0[start:stop], P[start:stop], t, threads=threads, outputs=True,
+                                                 rtol=rtol, atol=atol, max_steps=max_num_steps, max_state=max_state)
+        x[start:stop], u[start:stop], z[start:stop] = y[..., :nx], y[..., nx:], traj[..., nx:]
+        ok[start:stop] = ok_k
+        if progress is not None:
+            progress(stop, B)
+    wall = time.perf_counter() - t0
+    # RODAS4 stops a run at max_state in the integrated coordinates; the plant's own states are checked here.
+    bad = ~(np.abs(x).max(axis=(1, 2)) <= max_state)
+    if z.shape[2]:
+        bad |= ~(np.abs(z).max(axis=(1, 2)) <= max_state)
+    ok &= ~bad
+    x[~ok], z[~ok], u[~ok] = np.nan, np.nan, np.nan
+    return BatchResult(t, x, z, np.array(P), ok, wall, u, "rodas")

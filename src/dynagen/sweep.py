@@ -5,31 +5,50 @@ A :class:`SweepSpec` says how to build the nominal loop, how to draw
 course declares its sweeps beside its experiments, in
 :mod:`dynagen.course.registry`; this engine knows nothing of them).
 :func:`run_sweep` draws every sample up front from the seed, cuts them into
-fixed chunks and runs each chunk as one mapped CVODES call
-(:func:`dynagen.simulate.simulate_batch`). The executor is pluggable:
+fixed chunks and runs each chunk as one batch
+(:func:`dynagen.simulate.simulate_batch`): by default on the compiled RODAS4
+integrator (:data:`DEFAULT_OPTIONS`), every run one C call that releases the
+GIL, the runs of a chunk spread over the cores, in error coordinates where the
+law has a reference state. The executor is pluggable:
 
-* ``"local"`` (default): the chunks in this process, ``map`` over both cores;
+* ``"local"`` (default): the chunks in this process, on ``threads`` threads;
 * ``"dask"``: the same chunks on Dask's distributed scheduler (a
   ``LocalCluster`` when no address is given, or a scheduler address for a
-  real cluster). Chunks and their order do not depend on the engine, so the
-  results are identical to the local run for the same seed. A worker
-  rebuilds the spec from its ``locator`` (module, function, arguments), so
-  nothing but numbers and that triple is shipped.
+  real cluster), one task per chunk. Chunks, their order and the integrator
+  options do not depend on the engine, and each run is the same C code
+  whatever thread or worker runs it, so the results are identical to the
+  local run for the same seed. A worker rebuilds the spec from its
+  ``locator`` (module, function, arguments) and builds the loop's library
+  itself (or loads it from its own cache, keyed by the hash of the C source,
+  the compiler, the flags and the CPU), so nothing but numbers, the options
+  and that triple is shipped: no library (it is built for the CPU it runs
+  on) and no C source.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import socket
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from .simulate import simulate_batch
 
-__all__ = ["SweepSpec", "SweepResult", "run_sweep", "run_chunk", "spec_from_locator", "write_sweep_report"]
+__all__ = ["SweepSpec", "SweepResult", "run_sweep", "run_chunk", "spec_from_locator", "write_sweep_report",
+           "DEFAULT_OPTIONS"]
+
+#: How a sweep integrates unless its spec or the call says otherwise (see :func:`dynagen.simulate.simulate_batch`):
+#: the compiled RODAS4 integrator at rtol 1e-6, atol 1e-8; ``coordinates`` is chosen per loop (``"error"``
+#: where the law has a reference state, else ``"plant"``). Measured against tight runs (rtol 1e-11) on the
+#: course's sweeps, that puts the per-run metric within 7e-7 (ball and plate) and 4e-7 (Delta, adaptive
+#: figure-eight) of its value, relative: closer than the mapped CVODES runs at rtol 1e-8, atol 1e-10 that
+#: the engine used before (2e-6 and 7e-6), and far below the 4 significant digits a sweep report prints.
+DEFAULT_OPTIONS = {"backend": "rodas", "rtol": 1e-6, "atol": 1e-8}
 
 
 @dataclass(frozen=True)
@@ -55,6 +74,9 @@ class SweepSpec:
     locator : (str, str, tuple), optional
         ``(module, function, args)`` such that ``module.function(*args)`` rebuilds this spec in another
         process (needed by the Dask engine).
+    options : dict, optional
+        Integrator options of :func:`dynagen.simulate.simulate_batch` (``backend``, ``rtol``, ``atol``,
+        ``coordinates``, ``max_state``) over :data:`DEFAULT_OPTIONS`.
     """
 
     name: str
@@ -65,6 +87,7 @@ class SweepSpec:
     success: Callable
     description: str = ""
     locator: tuple | None = None
+    options: dict | None = None
 
 
 @dataclass
@@ -81,6 +104,7 @@ class SweepResult:
     chunk: int
     metric_name: str
     description: str = ""
+    options: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
         v = self.values[self.ok]
@@ -101,17 +125,48 @@ def spec_from_locator(locator) -> SweepSpec:
     return spec
 
 
-def _evaluate(spec: SweepSpec, loop, x0, params, threads: int):
+_OPTION_NAMES = ("backend", "rtol", "atol", "coordinates", "max_state", "max_num_steps")
+
+
+def _options(spec: SweepSpec, loop, options) -> dict:
+    """The integrator options of a sweep: :data:`DEFAULT_OPTIONS`, then the spec's, then the call's; with
+    RODAS4 and no ``coordinates`` given, error coordinates where the law has a reference state."""
+    opts = {**DEFAULT_OPTIONS, **(spec.options or {}), **(options or {})}
+    unknown = sorted(set(opts) - set(_OPTION_NAMES))
+    if unknown:
+        raise ValueError(f"unknown sweep option(s) {unknown}; the options are {_OPTION_NAMES}")
+    if "coordinates" not in opts:
+        import casadi
+
+        ctrl = loop[1]
+        has_reference = opts["backend"] == "rodas" and ctrl.reference_state(casadi.SX.sym("t")) is not None
+        opts["coordinates"] = "error" if has_reference else "plant"
+    if np.ndim(opts["atol"]):
+        opts["atol"] = np.asarray(opts["atol"], dtype=float).tolist()
+    return opts
+
+
+def _evaluate(spec: SweepSpec, loop, x0, params, threads: int, options: dict):
     plant, ctrl, t = loop
-    batch = simulate_batch(plant, x0, t, ctrl, params=params, threads=threads)
+    batch = simulate_batch(plant, x0, t, ctrl, params=params, threads=threads, **options)
+    if batch.backend != options["backend"]:
+        # simulate_batch falls back (with a warning) where there is no C compiler; in a sweep that would
+        # mix integrators between chunks (or Dask workers) under one recorded set of options.
+        raise RuntimeError(f"sweep {spec.name!r} asked for backend {options['backend']!r}, but {socket.gethostname()} "
+                           f"(pid {os.getpid()}) ran {batch.backend!r}: no C compiler there? Install "
+                           "one, or run the sweep with options={'backend': 'casadi'}")
     values = np.asarray(spec.metric(batch, plant, ctrl), dtype=float)
     return np.where(batch.ok, values, np.nan), batch.ok
 
 
-def run_chunk(locator, x0, params, threads: int = 2):
-    """Run one chunk of the sweep ``locator`` names; module-level so Dask workers can import and call it."""
+def run_chunk(locator, x0, params, threads: int = 2, options: dict | None = None):
+    """Run one chunk of the sweep ``locator`` names; module-level so Dask workers can import and call it.
+
+    ``options`` are the integrator options :func:`run_sweep` resolved (default: the spec's own).
+    """
     spec = spec_from_locator(locator)
-    return _evaluate(spec, spec.build(), x0, params, threads)
+    loop = spec.build()
+    return _evaluate(spec, loop, x0, params, threads, _options(spec, loop, options))
 
 
 def _bar(done, total, t0, stream=sys.stderr):
@@ -124,7 +179,8 @@ def _bar(done, total, t0, stream=sys.stderr):
 
 
 def run_sweep(spec: SweepSpec, samples: int, *, seed: int = 0, engine: str = "local", chunk: int = 100,
-              address: str | None = None, progress: bool = True, threads: int = 2) -> SweepResult:
+              address: str | None = None, progress: bool = True, threads: int = 2,
+              options: dict | None = None) -> SweepResult:
     """Run ``samples`` draws of a sweep.
 
     Parameters
@@ -134,9 +190,17 @@ def run_sweep(spec: SweepSpec, samples: int, *, seed: int = 0, engine: str = "lo
         Number of runs (>= 1).
     engine : {"local", "dask"}
     chunk : int
-        Runs per mapped CVODES call (and per Dask task), >= 1.
+        Runs per batch call (and per Dask task), >= 1.
     address : str, optional
-        Dask scheduler address; default a ``LocalCluster`` with two single-threaded workers.
+        Dask scheduler address (``tcp://host:8786``); default a ``LocalCluster`` with two single-threaded
+        worker processes, started and closed by this call.
+    threads : int
+        Runs integrated at once in this process (the local engine); a Dask task runs its chunk on one
+        thread (the workers are the parallelism).
+    options : dict, optional
+        Integrator options over the spec's and :data:`DEFAULT_OPTIONS` (``backend``, ``rtol``, ``atol``,
+        ``coordinates``, ``max_state``, ``max_num_steps``); resolved once here, so every chunk, local or
+        remote, runs with the same ones.
     """
     if not isinstance(spec, SweepSpec):
         raise TypeError(f"run_sweep takes a SweepSpec, got {spec!r}")
@@ -153,6 +217,7 @@ def run_sweep(spec: SweepSpec, samples: int, *, seed: int = 0, engine: str = "lo
                          "SweepSpec a locator=(module, function, args)")
     name = spec.name
     loop = spec.build()
+    opts = _options(spec, loop, options)
     x0, params = spec.sample(np.random.default_rng(seed), samples, loop[0])
     bounds = [(s, min(samples, s + chunk)) for s in range(0, samples, chunk)]
     values = np.empty(samples)
@@ -160,7 +225,7 @@ def run_sweep(spec: SweepSpec, samples: int, *, seed: int = 0, engine: str = "lo
     t0 = time.perf_counter()
     if engine == "local":
         for a, b in bounds:
-            values[a:b], ok[a:b] = _evaluate(spec, loop, x0[a:b], params[a:b], threads)
+            values[a:b], ok[a:b] = _evaluate(spec, loop, x0[a:b], params[a:b], threads, opts)
             if progress:
                 _bar(b, samples, t0)
     elif engine == "dask":
@@ -169,7 +234,7 @@ def run_sweep(spec: SweepSpec, samples: int, *, seed: int = 0, engine: str = "lo
         cluster = None if address else LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                                     dashboard_address=None)
         with Client(address or cluster) as client:
-            futures = {client.submit(run_chunk, spec.locator, x0[a:b], params[a:b], 1, pure=False): (a, b)
+            futures = {client.submit(run_chunk, spec.locator, x0[a:b], params[a:b], 1, opts, pure=False): (a, b)
                        for a, b in bounds}
             completed = 0
             for fut in as_completed(futures):
@@ -183,7 +248,7 @@ def run_sweep(spec: SweepSpec, samples: int, *, seed: int = 0, engine: str = "lo
     wall = time.perf_counter() - t0
     conv = ok & np.asarray(spec.success(np.where(ok, values, np.inf)), dtype=bool)
     return SweepResult(name, seed, engine, values, ok, conv, params, x0, wall, chunk, spec.metric_name,
-                       spec.description)
+                       spec.description, opts)
 
 
 def write_sweep_report(result: SweepResult, outdir) -> tuple:

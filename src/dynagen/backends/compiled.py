@@ -32,6 +32,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +54,9 @@ __all__ = [
     "check_library",
     "build_library",
     "default_threads",
+    "cpu_identity",
+    "NATIVE_FLAGS",
+    "native_flags",
     "BufferedFunction",
     "openmp_flags",
     "compile_batch",
@@ -135,11 +139,58 @@ def resolve_compiler(cc: str | None = None) -> str | None:
     return path
 
 
+@functools.lru_cache(maxsize=None)
+def cpu_identity() -> str:
+    """The processor a library is built for: its model and the instruction-set extensions it has.
+
+    Part of every library's metadata and hash, because the RODAS4 libraries are built for the CPU they run
+    on (:data:`NATIVE_FLAGS`): a cache folder shared by machines of one architecture but different CPUs (a
+    home directory on a cluster) keeps one library per CPU, and a library built for another CPU is refused
+    (:class:`ForeignLibraryError`) rather than run into an illegal instruction.
+    """
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return f"{platform.machine()} {platform.processor()}".strip()
+    fields = {}
+    for line in info.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip()
+        if key in ("model name", "flags", "Features", "CPU part", "CPU implementer") and key not in fields:
+            fields[key] = value.strip()
+    features = fields.pop("flags", None) or fields.pop("Features", "")
+    model = " ".join(v for v in fields.values() if v) or platform.processor()
+    return f"{model} [{hashlib.sha256(features.encode()).hexdigest()[:12]}]"
+
+
 def _machine() -> dict:
     return {"machine": platform.machine(), "system": platform.system(), "python": sys.implementation.cache_tag,
-            "casadi": casadi.__version__}
+            "casadi": casadi.__version__, "cpu": cpu_identity()}
 
 
+#: Flags that build for the processor at hand (its vector units and fused multiply-add). Used for the
+#: RODAS4 libraries (``dynagen.backends.rodas``), whose every step is the generated Jacobian and right-hand
+#: side: the Delta's Jacobian costs about a third less. Fused multiply-adds round once where a multiply
+#: and an add round twice, so those libraries agree with the virtual machine to rounding, not bit for bit;
+#: the other libraries keep :data:`CFLAGS` alone.
+NATIVE_FLAGS = ("-march=native",)
+
+
+@functools.lru_cache(maxsize=None)
+def native_flags(cc: str) -> tuple:
+    """:data:`NATIVE_FLAGS` if ``cc`` accepts them (gcc and clang on x86-64 and arm64 do), else ``()``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        c_file, so = Path(tmp) / "probe.c", Path(tmp) / "probe.so"
+        c_file.write_text("double dynagen_native_probe(double a, double b) { return a * b + 1.0; }\n")
+        try:
+            res = subprocess.run([cc, *CFLAGS, *NATIVE_FLAGS, "-o", str(so), str(c_file)], capture_output=True,
+                                 text=True)
+        except OSError:
+            return ()
+    return NATIVE_FLAGS if res.returncode == 0 else ()
+
+
+@functools.lru_cache(maxsize=None)
 def _compiler_version(cc: str) -> str:
     out = subprocess.run([cc, "--version"], capture_output=True, text=True)
     if out.returncode == 0 and out.stdout:
@@ -300,22 +351,32 @@ def build_library(source: str, name: str, names, flags: tuple, cc: str, director
     so = directory / f"{name}_{key[:16]}.so"
     if not (so.exists() and so.with_suffix(".json").exists()):
         c_file = so.with_suffix(".c")
-        c_file.write_text(source)
-        tmp_so = so.with_name(f".{so.name}.{os.getpid()}.tmp")
-        cmd = [cc, *flags, "-o", str(tmp_so), str(c_file), "-lm"]
+        # Every file is written under a name of this process and thread and renamed into place, so that two
+        # processes building one library at once (two Dask workers on one machine) never read a half-written
+        # source, library or metadata file of the other.
+        tag = f"{os.getpid()}.{threading.get_ident()}"
+        tmp_c = so.with_name(f".{so.stem}.{tag}.c")
+        tmp_c.write_text(source)
+        tmp_so = so.with_name(f".{so.name}.{tag}.tmp")
+        cmd = [cc, *flags, "-o", str(tmp_so), str(tmp_c), "-lm"]
         if verbose:
             print(" ".join(cmd), flush=True)
         try:
             res = subprocess.run(cmd, capture_output=True, text=True)
         except OSError as exc:
+            os.replace(tmp_c, c_file)
             raise CompilerError(f"compiling {c_file} failed: `{' '.join(cmd)}` could not be run: {exc}") from exc
         if res.returncode != 0:
             tmp_so.unlink(missing_ok=True)
+            os.replace(tmp_c, c_file)
             raise CompilerError(f"compiling {c_file} failed: `{' '.join(cmd)}` exited with code {res.returncode}; "
                                 f"{_output(res)}")
+        os.replace(tmp_c, c_file)
         os.replace(tmp_so, so)
         meta = _Meta(name, key, _machine(), compiler, tuple(flags), tuple(names))
-        so.with_suffix(".json").write_text(json.dumps(meta.__dict__, indent=1, sort_keys=True))
+        tmp_meta = so.with_name(f".{so.stem}.{tag}.json")
+        tmp_meta.write_text(json.dumps(meta.__dict__, indent=1, sort_keys=True))
+        os.replace(tmp_meta, so.with_suffix(".json"))
     return so, key
 
 

@@ -20,7 +20,13 @@ the GIL, so :meth:`RodasIntegrator.integrate_batch` runs runs on all cores.
 Why a dedicated integrator: through CasADi's CVODES interface each step of the
 Delta's adaptive loop costs about 6 µs, while the compiled right-hand side
 costs 0.5 µs; here a step is five plain C calls of ``f``, one of the Jacobian
-(which returns ``f`` too) and a 9 x 9 LU.
+(which returns ``f`` too) and a 9 x 9 LU (:meth:`RodasIntegrator.step_costs`
+times each part in C). The library is built for the CPU at hand
+(:data:`dynagen.backends.compiled.NATIVE_FLAGS`: its vector units and fused
+multiply-adds make the Jacobian about a third cheaper), and may carry an output
+function, what a run reports at each grid point besides its state
+(:meth:`RodasIntegrator.outputs`), evaluated over the grid in the same C call
+as the integration by a helper thread (:meth:`RodasIntegrator.integrate_outputs`).
 """
 
 from __future__ import annotations
@@ -50,6 +56,8 @@ _CODES = {
     -5: "bad arguments (the grid must increase and hold at least 2 times)",
 }
 _STATS = ("nsteps", "nreject", "nfevals", "njacs", "nlu")
+#: dg_integrate_outputs' code for an output function that failed after a successful integration.
+_OUTPUT_FAILED = -6
 
 
 class RodasError(RuntimeError):
@@ -77,8 +85,9 @@ def rodas_source() -> str:
     return resources.files("dynagen.backends").joinpath("csrc/rodas4.c").read_text()
 
 
-def _c_source(ode: casadi.Function) -> str:
-    """Generated ``dg_rhs``/``dg_jac`` for ``ode`` followed by the RODAS4 driver, as one translation unit."""
+def _c_source(ode: casadi.Function, outputs: casadi.Function | None = None) -> str:
+    """Generated ``dg_rhs``/``dg_jac`` for ``ode`` (and ``dg_out`` for ``outputs``) followed by the RODAS4
+    driver, as one translation unit."""
     t, x, p = (casadi.SX.sym(ode.name_in(i), ode.sparsity_in(i)) for i in range(3))
     f = casadi.densify(ode(t, x, p))
     jac = casadi.densify(casadi.jacobian(f, casadi.vertcat(x, t)))
@@ -87,10 +96,17 @@ def _c_source(ode: casadi.Function) -> str:
     cg = casadi.CodeGenerator("dg_ode.c", {"with_header": False, "casadi_real": "double", "verbose": False})
     cg.add(rhs_fn)
     cg.add(jac_fn)
+    defines = f"#define DG_NX {x.numel()}\n"
+    if outputs is not None:
+        outs = outputs(t, x, p)
+        outs = [outs] if outputs.n_out() == 1 else list(outs)
+        y = casadi.densify(casadi.vertcat(*[casadi.vec(o) for o in outs]))
+        cg.add(casadi.Function("dg_out", [t, x, p], [casadi.cse(y)]))
+        defines += f"#define DG_NY {y.numel()}\n"
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
         generated = (Path(tmp) / "dg_ode.c").read_text()
-    return f"{generated}\n#define DG_NX {x.numel()}\n{rodas_source()}"
+    return f"{generated}\n{defines}{rodas_source()}"
 
 
 class RodasIntegrator:
@@ -104,8 +120,9 @@ class RodasIntegrator:
         The shared library.
     """
 
-    def __init__(self, so_path: Path, nx: int, np_: int):
-        self.path, self.nx, self.np_ = Path(so_path), int(nx), int(np_)
+    def __init__(self, so_path: Path, nx: int, np_: int, ny: int = 0, openmp: bool = False):
+        self.path, self.nx, self.np_, self.ny = Path(so_path), int(nx), int(np_), int(ny)
+        self.openmp = bool(openmp)
         self._lib = ctypes.CDLL(str(self.path))
         fn = self._lib.dg_integrate
         dp = ctypes.POINTER(ctypes.c_double)
@@ -114,17 +131,96 @@ class RodasIntegrator:
                        ctypes.POINTER(ctypes.c_long), dp]
         fn.restype = ctypes.c_int
         self._fn = fn
+        costs = self._lib.dg_step_costs
+        costs.argtypes = [ctypes.c_double, dp, dp, ctypes.c_int, dp]
+        costs.restype = ctypes.c_int
+        self._costs = costs
+        if self.ny:
+            out = self._lib.dg_outputs
+            out.argtypes = [dp, ctypes.c_int, dp, dp, dp, ctypes.c_int]
+            out.restype = ctypes.c_int
+            self._out = out
+            both = self._lib.dg_integrate_outputs
+            both.argtypes = fn.argtypes + [dp, ctypes.c_int, dp]
+            both.restype = ctypes.c_int
+            self._fn_out = both
 
-    def _call(self, x0, p, t, rtol, atol, h0, hmax, max_steps, adaptive, max_state):
+    def outputs(self, t, x, p, *, threads: int = 1) -> np.ndarray:
+        """The library's output function at every grid point, in one C call (after an :meth:`integrate`).
+
+        Parameters
+        ----------
+        t : array_like, shape (N,)
+        x : array_like, shape (N, nx)
+            The integrated states on the grid.
+        p : array_like, shape (np_,)
+        threads : int
+            OpenMP threads for the loop over the grid (1 without OpenMP); each point's numbers are the
+            same whatever the thread count.
+
+        Returns
+        -------
+        ndarray, shape (N, ny)
+
+        Raises
+        ------
+        AttributeError
+            If the library was built without an output function.
+        """
+        if not self.ny:
+            raise AttributeError(f"{self.path.name} was built without an output function (compile_rodas(outputs=...))")
+        t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+        x = np.ascontiguousarray(x, dtype=float)
+        p = np.ascontiguousarray(p, dtype=float).reshape(-1)
+        if x.shape != (t.size, self.nx) or p.size != self.np_:
+            raise ValueError(f"outputs takes t (N,), x (N, {self.nx}) and p ({self.np_},), got {t.shape}, {x.shape}, "
+                             f"{p.shape}")
+        y = np.empty((t.size, self.ny))
+        dp = ctypes.POINTER(ctypes.c_double)
+        if self._out(t.ctypes.data_as(dp), t.size, x.ctypes.data_as(dp), p.ctypes.data_as(dp), y.ctypes.data_as(dp),
+                     int(threads) if self.openmp else 1):
+            raise RuntimeError(f"{self.path.name}: the output function failed (out of memory, or it reported an error)")
+        return y
+
+    def step_costs(self, t, x, p, reps: int = 2000) -> dict:
+        """What one step is made of, timed in C: ns per ``f``, per Jacobian (with ``f``), per LU, per solve.
+
+        Parameters
+        ----------
+        t : float
+        x : array_like, shape (nx,)
+        p : array_like, shape (np_,)
+        reps : int
+            Calls per timed block (the median of 5 blocks is reported).
+
+        Returns
+        -------
+        dict
+            ``f_ns``, ``jacobian_ns``, ``lu_ns``, ``solve_ns``.
+        """
+        x, p, _ = self._args(x, p, [0.0, 1.0])
+        ns = (ctypes.c_double * 4)()
+        dp = ctypes.POINTER(ctypes.c_double)
+        if self._costs(float(t), x.ctypes.data_as(dp), p.ctypes.data_as(dp), int(reps), ns):
+            raise RuntimeError(f"{self.path.name}: timing the step's parts failed (a singular W or no memory)")
+        return dict(zip(("f_ns", "jacobian_ns", "lu_ns", "solve_ns"), (float(v) for v in ns)))
+
+    def _call(self, x0, p, t, rtol, atol, h0, hmax, max_steps, adaptive, max_state, with_outputs=0):
         out = np.empty((t.size, self.nx))
         stats = (ctypes.c_long * 5)()
         t_fail = ctypes.c_double(0.0)
         dp = ctypes.POINTER(ctypes.c_double)
-        code = self._fn(x0.ctypes.data_as(dp), p.ctypes.data_as(dp), t.ctypes.data_as(dp), t.size, rtol,
-                        atol.ctypes.data_as(dp),
-                        h0, hmax, max_steps, int(adaptive), max_state, out.ctypes.data_as(dp), stats,
-                        ctypes.byref(t_fail))
-        return code, out, dict(zip(_STATS, (int(s) for s in stats))), float(t_fail.value)
+        args = (x0.ctypes.data_as(dp), p.ctypes.data_as(dp), t.ctypes.data_as(dp), t.size, rtol, atol.ctypes.data_as(dp),
+                h0, hmax, max_steps, int(adaptive), max_state, out.ctypes.data_as(dp), stats, ctypes.byref(t_fail))
+        y, seconds = None, None
+        if with_outputs:
+            y = np.empty((t.size, self.ny))
+            secs = ctypes.c_double(0.0)
+            code = self._fn_out(*args, y.ctypes.data_as(dp), int(with_outputs), ctypes.byref(secs))
+            seconds = float(secs.value)
+        else:
+            code = self._fn(*args)
+        return code, out, dict(zip(_STATS, (int(s) for s in stats))), float(t_fail.value), y, seconds
 
     def _args(self, x0, p, t):
         x0 = np.ascontiguousarray(x0, dtype=float).reshape(-1)
@@ -176,6 +272,47 @@ class RodasIntegrator:
         RodasError
             Naming the time at which it stopped and why.
         """
+        out, _, stats = self._integrate(x0, p, t, rtol, atol, h0, hmax, max_steps, adaptive, max_state, 0)
+        return out, stats
+
+    def integrate_outputs(self, x0, p, t, *, threads: int = 2, rtol=1e-6, atol=1e-9, h0=0.0, hmax=0.0,
+                          max_steps=1_000_000, adaptive=True, max_state=1e6):
+        """:meth:`integrate` and :meth:`outputs` in one C call, the outputs computed alongside the integration.
+
+        With ``threads=2`` a helper thread (POSIX threads; not on Windows) evaluates the output function at
+        the grid rows the integrator has written while it goes on; when the integration ends the calling
+        thread takes every row the helper has not claimed. Rows are claimed one at a time and the caller
+        waits only for the row the helper is computing, never for a helper that sleeps or has no core, so a
+        busy machine costs at most the serial time; every row is the same C code as in :meth:`outputs` (the
+        same numbers).
+
+        Parameters
+        ----------
+        x0, p, t, rtol, atol, h0, hmax, max_steps, adaptive, max_state
+            As in :meth:`integrate`.
+        threads : int
+            1 or 2.
+
+        Returns
+        -------
+        x : ndarray, shape (N, nx)
+        y : ndarray, shape (N, ny)
+        stats : dict
+            As :meth:`integrate`'s, and ``integration_s``: the integration's own time, timed in C by the
+            integrating thread (the outputs it computed after the integration ended are not in it).
+
+        Raises
+        ------
+        RodasError
+            As :meth:`integrate`.
+        """
+        if not self.ny:
+            raise AttributeError(f"{self.path.name} was built without an output function (compile_rodas(outputs=...))")
+        if threads not in (1, 2):
+            raise ValueError(f"threads must be 1 or 2, got {threads!r}")
+        return self._integrate(x0, p, t, rtol, atol, h0, hmax, max_steps, adaptive, max_state, threads)
+
+    def _integrate(self, x0, p, t, rtol, atol, h0, hmax, max_steps, adaptive, max_state, with_outputs):
         x0, p, t = self._args(x0, p, t)
         if not adaptive and not h0 > 0:
             raise ValueError(f"a fixed-step run needs h0 > 0, got {h0}")
@@ -186,8 +323,10 @@ class RodasIntegrator:
         atol = np.ascontiguousarray(np.broadcast_to(atol.reshape(-1) if atol.ndim else atol, (self.nx,)))
         if not (np.all(atol > 0) and rtol >= 0):
             raise ValueError(f"need atol > 0 (per state) and rtol >= 0, got atol = {atol}, rtol = {rtol}")
-        code, out, stats, t_fail = self._call(x0, p, t, float(rtol), atol, float(h0), float(hmax),
-                                              int(max_steps), adaptive, float(max_state))
+        code, out, stats, t_fail, y, seconds = self._call(x0, p, t, float(rtol), atol, float(h0), float(hmax),
+                                                          int(max_steps), adaptive, float(max_state), with_outputs)
+        if code == _OUTPUT_FAILED:
+            raise RuntimeError(f"{self.path.name}: the output function failed (out of memory, or it reported an error)")
         if code != 0:
             # The driver has written the grid up to t_fail, except when it stopped before starting.
             k = max(0, int(np.searchsorted(t, t_fail, side="right")) - 1)
@@ -195,9 +334,11 @@ class RodasIntegrator:
             raise RodasError(f"RODAS4 stopped at t = {t_fail:.9g} s: {_CODES.get(code, f'code {code}')} "
                              f"(after {stats['nsteps']} steps, {stats['nreject']} rejected)", t_fail, code,
                              float(t[k]), state)
-        return out, stats
+        if seconds is not None:
+            stats["integration_s"] = seconds
+        return out, y, stats
 
-    def integrate_batch(self, x0, p, t, *, threads: int | None = None, **kwargs):
+    def integrate_batch(self, x0, p, t, *, threads: int | None = None, outputs: bool = False, **kwargs):
         """Integrate many runs, ``threads`` at a time (the C call releases the GIL).
 
         Parameters
@@ -207,6 +348,9 @@ class RodasIntegrator:
         t : array_like, shape (N,)
         threads : int, optional
             Worker threads (default: the machine's cores).
+        outputs : bool
+            Also evaluate the library's output function along each run (:meth:`outputs`, one thread per run:
+            the runs are what is spread over the cores).
         **kwargs
             As in :meth:`integrate`.
 
@@ -214,23 +358,34 @@ class RodasIntegrator:
         -------
         x : ndarray, shape (B, N, nx)
             NaN for the runs that failed.
+        y : ndarray, shape (B, N, ny)
+            Only with ``outputs``: the outputs along each run (NaN for the runs that failed).
         ok : ndarray of bool, shape (B,)
         stats : list of dict
             One per run (``error`` holds the message of a failed run).
         """
+        if outputs and not self.ny:
+            raise AttributeError(f"{self.path.name} was built without an output function (compile_rodas(outputs=...))")
         x0 = np.atleast_2d(np.asarray(x0, dtype=float))
         p = np.atleast_2d(np.asarray(p, dtype=float))
         B = max(x0.shape[0], p.shape[0])
+        if x0.shape[0] not in (1, B) or p.shape[0] not in (1, B):
+            raise ValueError(f"{x0.shape[0]} initial states and {p.shape[0]} parameter vectors do not broadcast")
         x0 = np.broadcast_to(x0, (B, self.nx))
         p = np.broadcast_to(p, (B, self.np_))
-        t = np.asarray(t, dtype=float)
+        t = np.ascontiguousarray(t, dtype=float)
         out = np.full((B, t.size, self.nx), np.nan)
+        y = np.full((B, t.size, self.ny), np.nan) if outputs else None
         ok = np.zeros(B, dtype=bool)
         stats = [None] * B
 
         def run(k):
             try:
-                out[k], stats[k] = self.integrate(x0[k], p[k], t, **kwargs)
+                if outputs:
+                    xk, y[k], stats[k] = self.integrate_outputs(x0[k], p[k], t, threads=1, **kwargs)
+                else:
+                    xk, stats[k] = self.integrate(x0[k], p[k], t, **kwargs)
+                out[k] = xk
                 ok[k] = True
             except RodasError as exc:
                 stats[k] = {"error": str(exc)}
@@ -242,13 +397,14 @@ class RodasIntegrator:
         else:
             with ThreadPoolExecutor(max_workers=workers) as pool:
                 list(pool.map(run, range(B)))
-        return out, ok, stats
+        return (out, y, ok, stats) if outputs else (out, ok, stats)
 
 
 _LOCK = threading.Lock()
 
 
-def compile_rodas(ode: casadi.Function, name: str, *, directory: Path | None = None, cc: str | None = None):
+def compile_rodas(ode: casadi.Function, name: str, *, outputs: casadi.Function | None = None,
+                  directory: Path | None = None, cc: str | None = None):
     """Build (or load from the cache) the RODAS4 library for ``ode``.
 
     Parameters
@@ -257,6 +413,10 @@ def compile_rodas(ode: casadi.Function, name: str, *, directory: Path | None = N
         ``(t, x, p) -> xdot`` with dense column inputs and output; SX or MX (it is expanded to SX).
     name : str
         Library base name.
+    outputs : casadi.Function, optional
+        ``(t, x, p) -> (y_1, ...)``, what a run reports at each grid point besides the integrated state (the
+        plant state in plant coordinates, the controller's input): compiled into the same library with a
+        loop over the grid, :meth:`RodasIntegrator.outputs`. Threaded with OpenMP when the compiler has it.
     directory : Path, optional
         Cache folder (default :func:`dynagen.backends.compiled.cache_dir`).
     cc : str, optional
@@ -285,8 +445,21 @@ def compile_rodas(ode: casadi.Function, name: str, *, directory: Path | None = N
                       "RODAS4",
                       compiled.CompilerMissingWarning, stacklevel=2)
         return None
-    source = _c_source(ode)
+    if outputs is not None:
+        if outputs.n_in() != 3 or any(outputs.size_in(i) != ode.size_in(i) for i in range(3)):
+            raise ValueError(f"outputs must take the ode's (t, x, p) of sizes {[ode.size_in(i) for i in range(3)]}, "
+                             f"{outputs.name()} takes {[outputs.size_in(i) for i in range(outputs.n_in())]}")
+        if outputs.is_a("MXFunction"):
+            outputs = outputs.expand()
+    source = _c_source(ode, outputs)
+    # OpenMP only serves the loop over the grid of dg_outputs; the integration itself is serial.
+    omp = (compiled.openmp_flags(cc) or ()) if outputs is not None else ()
+    names = ["dg_integrate", "dg_step_costs"] + (["dg_outputs", "dg_integrate_outputs"] if outputs is not None else [])
+    # -pthread: dg_integrate_outputs' helper thread (POSIX threads; on Windows the outputs follow the integration).
+    threads = () if os.name == "nt" else ("-pthread",)
+    flags = compiled.CFLAGS + compiled.native_flags(cc) + tuple(omp) + threads
     with _LOCK:
-        so, key = compiled.build_library(source, f"{name}_rodas", ["dg_integrate"], compiled.CFLAGS, cc, directory, False)
-    compiled.check_library(so, key, ["dg_integrate"])
-    return RodasIntegrator(so, ode.size1_in(1), ode.size1_in(2))
+        so, key = compiled.build_library(source, f"{name}_rodas", names, flags, cc, directory, False)
+    compiled.check_library(so, key, names)
+    ny = 0 if outputs is None else sum(outputs.numel_out(i) for i in range(outputs.n_out()))
+    return RodasIntegrator(so, ode.size1_in(1), ode.size1_in(2), ny, openmp=bool(omp))

@@ -30,6 +30,7 @@ BACKENDS = ("casadi", "compiled", "rodas")
 # Experiment modules, in report order.
 MODULES = (
     "dynagen.course.experiments.delta",
+    "dynagen.course.experiments.delta_identification",
     "dynagen.course.experiments.ballplate",
     "dynagen.course.experiments.ballplate_afl",
 )
@@ -225,6 +226,9 @@ class Experiment:
     knobs : tuple of Knob
     model : callable or None
         Returns the default model whose parameters ``--set`` may change.
+    shares : str
+        Experiments with the same non-empty ``shares`` reuse one in-process result (the Delta's designed
+        exciting trajectory): ``dynagen run --jobs`` runs them in one process, in registry order.
     """
 
     name: str
@@ -234,6 +238,7 @@ class Experiment:
     description: str = ""
     knobs: tuple = ()
     model: Callable | None = None
+    shares: str = ""
 
     def param_names(self) -> tuple:
         """The model's parameter names (empty without a model)."""
@@ -262,7 +267,8 @@ _SWEEPS: dict = {}      # name -> (parts factory, metric name, description)
 _SPECS: dict = {}       # name -> SweepSpec, built on first use
 
 
-def experiment(name: str, title: str, group: str = "", *, knobs=(), model=None, description: str = ""):
+def experiment(name: str, title: str, group: str = "", *, knobs=(), model=None, description: str = "",
+               shares: str = ""):
     """Register ``fn(outdir, settings) -> ExperimentResult`` under ``name``.
 
     Parameters
@@ -274,6 +280,8 @@ def experiment(name: str, title: str, group: str = "", *, knobs=(), model=None, 
         Returns the default model (``DeltaRobot``, ``BallPlate``).
     description : str
         Default: the function's docstring.
+    shares : str
+        See :class:`Experiment`.
     """
 
     def deco(fn):
@@ -283,7 +291,8 @@ def experiment(name: str, title: str, group: str = "", *, knobs=(), model=None, 
         if len(set(names)) != len(names):
             raise ValueError(f"experiment {name!r}: a knob is declared twice in {names}")
         _EXPERIMENTS[name] = Experiment(name, title, fn, group or name.split("-")[0],
-                                        description or inspect.cleandoc(fn.__doc__ or ""), tuple(knobs), model)
+                                        description or inspect.cleandoc(fn.__doc__ or ""), tuple(knobs), model,
+                                        shares)
         return fn
 
     return deco
@@ -332,5 +341,6 @@ def sweep_spec(name: str):
         fn, metric_name, description = _SWEEPS[name]
         parts = fn()
         _SPECS[name] = SweepSpec(name, parts["build"], parts["sample"], parts["metric"], metric_name,
-                                 parts["success"], description, locator=(__name__, "sweep_spec", (name,)))
+                                 parts["success"], description, locator=(__name__, "sweep_spec", (name,)),
+                                 options=parts.get("options"))
     return _SPECS[name]

@@ -21,6 +21,11 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+#include <stdatomic.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 /* Hairer & Wanner's RODAS4 coefficients (rodas.f, METH = 1). */
 static const double R_GAMMA = 0.25;
@@ -143,9 +148,23 @@ static void dg_lu_solve(const double *a, const int *piv, int n, double *b) {
 #define DG_EXPORT
 #endif
 
+/* The output rows written so far, for a thread that computes outputs alongside (dg_integrate_outputs):
+   published after the rows are written (release), read before they are (acquire). */
+typedef _Atomic int dg_published;
+
+static int dg_run(const double *x0, const double *p, const double *tgrid, int nt, double rtol, const double *atol,
+                  double h0, double hmax, long max_steps, int adaptive, double max_state, double *out,
+                  long *stats, double *t_fail, dg_published *published);
+
 DG_EXPORT int dg_integrate(const double *x0, const double *p, const double *tgrid, int nt, double rtol, const double *atol,
                  double h0, double hmax, long max_steps, int adaptive, double max_state, double *out,
                  long *stats, double *t_fail) {
+  return dg_run(x0, p, tgrid, nt, rtol, atol, h0, hmax, max_steps, adaptive, max_state, out, stats, t_fail, NULL);
+}
+
+static int dg_run(const double *x0, const double *p, const double *tgrid, int nt, double rtol, const double *atol,
+                  double h0, double hmax, long max_steps, int adaptive, double max_state, double *out,
+                  long *stats, double *t_fail, dg_published *published) {
   const int n = DG_NX;
   casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
   dg_rhs_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
@@ -186,6 +205,7 @@ DG_EXPORT int dg_integrate(const double *x0, const double *p, const double *tgri
   double h_acc = 0.0, err_acc = 1.0;
   memcpy(y, x0, (size_t)n * sizeof(double));
   memcpy(out, x0, (size_t)n * sizeof(double));
+  if (published) atomic_store_explicit(published, 1, memory_order_release);
 
   if (dg_eval_fj(&ctx, t, y, f0, jac0) || !dg_all_finite(f0, n) || !dg_all_finite(jac0, n * (n + 1))) {
     code = DG_ERR_STEP_TOO_SMALL;
@@ -278,6 +298,7 @@ DG_EXPORT int dg_integrate(const double *x0, const double *p, const double *tgri
               for (int i = 0; i < n; ++i) o[i] = (1 - th) * y[i] + th * (ynew[i] + (1 - th) * (u[i] + th * fu[i]));
             ++k_out;
           }
+          if (published) atomic_store_explicit(published, k_out, memory_order_release);
         }
         for (int i = 0; i < n; ++i)
           if (!(fabs(ynew[i]) <= max_state)) { code = DG_ERR_MAX_STATE; t = tnew; goto done; }
@@ -314,6 +335,282 @@ DG_EXPORT int dg_integrate(const double *x0, const double *p, const double *tgri
   }
 done:
   *t_fail = t;
+  free(mem); free(piv); free(iw); free((void *)arg); free(res);
+  return code;
+}
+
+#ifdef DG_NY
+/*
+ * Everything a simulation reports on its grid, after the integration, in the same library:
+ * y_k = dg_out(t_k, x_k, p) (DG_NY values per grid point: the plant state added back from error
+ * coordinates, the controller's input, ...) for every row x_k of the integrated trajectory, split
+ * across n_threads OpenMP threads when the library was built with OpenMP. Each thread has its own
+ * work arrays, padded so that no two threads write one cache line, and every point runs the same C
+ * code, so the numbers do not depend on the thread count. Returns nonzero if dg_out failed or memory
+ * ran out.
+ */
+DG_EXPORT int dg_outputs(const double *tgrid, int nt, const double *traj, const double *p, double *y,
+                         int n_threads) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  dg_out_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  int flag = 0;
+  if (n_threads < 1) n_threads = 1;
+#ifdef _OPENMP
+  #pragma omp parallel num_threads(n_threads) reduction(||:flag) if(n_threads > 1 && nt > 64)
+#endif
+  {
+    const casadi_real **a = (const casadi_real **)malloc((size_t)(sz_arg + 16) * sizeof(casadi_real *));
+    casadi_real **r = (casadi_real **)malloc((size_t)(sz_res + 16) * sizeof(casadi_real *));
+    casadi_int *iw = (casadi_int *)malloc((size_t)(sz_iw + 16) * sizeof(casadi_int));
+    casadi_real *w = (casadi_real *)malloc((size_t)(sz_w + 16) * sizeof(casadi_real));
+    int ok = a && r && iw && w;
+    double tk = 0.0;
+#ifdef _OPENMP
+    #pragma omp for schedule(dynamic, 32)
+#endif
+    for (int k = 0; k < nt; ++k) {
+      if (!ok) continue;
+      tk = tgrid[k];
+      a[8] = &tk;
+      a[9] = traj + (size_t)k * DG_NX;
+      a[10] = p;
+      r[8] = y + (size_t)k * DG_NY;
+      if (dg_out(a + 8, r + 8, iw + 8, w + 8, 0)) flag = 1;
+    }
+    if (!ok) flag = 1;
+    free((void *)a); free(r); free(iw); free(w);
+  }
+  return flag;
+}
+
+static double dg_now(void);
+
+
+/*
+ * dg_integrate and dg_outputs at once: the calling thread integrates while a helper thread computes the
+ * outputs of the rows already written, and when the integration ends the calling thread takes every row
+ * the helper has not claimed. Rows are claimed one at a time through an atomic counter, and the calling
+ * thread waits only for a row the helper is computing at that moment (a fraction of a microsecond): a
+ * helper that is asleep or has no core (a busy machine) holds no row and is not waited for. It is detached
+ * and finds, when it wakes, nothing left to claim; the block the two share is freed by the last to leave,
+ * and the helper touches the caller's arrays only while it holds a claimed row, which the caller waits
+ * for. Each row is the same C code as in dg_outputs: the same numbers. The integration's own time (the
+ * calling thread's, start to end of the step loop) is returned in *seconds. n_threads < 2 (or no thread
+ * could be started) computes the rows after the integration, on the calling thread.
+ * Returns dg_integrate's code, or DG_ERR_OUTPUT if an output failed (after a successful integration).
+ */
+#define DG_ERR_OUTPUT (-6)
+
+typedef struct {
+  _Atomic int refs;      /* holders of this block: the caller and the helper */
+  _Atomic int next;      /* the next row to claim */
+  dg_published published;
+  _Atomic int finished;  /* the integration has ended */
+  _Atomic int in_flight; /* rows the helper is claiming or computing */
+  _Atomic int out_flag;
+  const double *tgrid, *traj, *p;
+  double *y;
+  int nt;
+} dg_share;
+
+typedef struct {
+  const casadi_real **a;
+  casadi_real **r;
+  casadi_int *iw;
+  casadi_real *w;
+} dg_out_mem;
+
+static int dg_out_alloc(dg_out_mem *m) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  dg_out_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  m->a = (const casadi_real **)malloc((size_t)(sz_arg + 16) * sizeof(casadi_real *));
+  m->r = (casadi_real **)malloc((size_t)(sz_res + 16) * sizeof(casadi_real *));
+  m->iw = (casadi_int *)malloc((size_t)(sz_iw + 16) * sizeof(casadi_int));
+  m->w = (casadi_real *)malloc((size_t)(sz_w + 16) * sizeof(casadi_real));
+  return m->a && m->r && m->iw && m->w;
+}
+
+static void dg_out_free(dg_out_mem *m) {
+  free((void *)m->a); free(m->r); free(m->iw); free(m->w);
+}
+
+static int dg_out_row(dg_out_mem *m, const dg_share *sh, int k) {
+  double tk = sh->tgrid[k];
+  m->a[8] = &tk;
+  m->a[9] = sh->traj + (size_t)k * DG_NX;
+  m->a[10] = sh->p;
+  m->r[8] = sh->y + (size_t)k * DG_NY;
+  return dg_out(m->a + 8, m->r + 8, m->iw + 8, m->w + 8, 0);
+}
+
+static void dg_share_release(dg_share *sh) {
+  if (atomic_fetch_sub(&sh->refs, 1) == 1) free(sh);
+}
+
+#if defined(_WIN32)
+#define DG_HELPER 0
+#else
+#define DG_HELPER 1
+#include <pthread.h>
+
+static void dg_pause(void) {
+  struct timespec ts = {0, 20000}; /* 20 us (with the kernel's timer slack, about 70 us) */
+  nanosleep(&ts, NULL);
+}
+
+static void *dg_helper(void *arg) {
+  dg_share *sh = (dg_share *)arg;
+  dg_out_mem m;
+  int ok = dg_out_alloc(&m);
+  /* Without memory the helper does not help: the caller computes every row. */
+  for (; ok;) {
+    int k = atomic_load(&sh->next);
+    if (k >= sh->nt) break;
+    if (k >= atomic_load_explicit(&sh->published, memory_order_acquire)) {
+      if (atomic_load(&sh->finished)) break;
+      /* Nothing written yet: sleep rather than spin or yield (a yielding thread stays runnable), so that on
+         a busy machine the helper takes no time from the integration; the integrator writes about a row a
+         microsecond, a row's outputs take a fraction of that, so waking every few tens of microseconds
+         keeps up. */
+      dg_pause();
+      continue;
+    }
+    /* Counted before the claim, so that a caller who takes the remaining rows after it sees the claim. */
+    atomic_fetch_add(&sh->in_flight, 1);
+    if (atomic_compare_exchange_strong(&sh->next, &k, k + 1) && dg_out_row(&m, sh, k))
+      atomic_store(&sh->out_flag, 1);
+    atomic_fetch_sub(&sh->in_flight, 1);
+  }
+  dg_out_free(&m);
+  dg_share_release(sh);
+  return NULL;
+}
+#endif
+
+DG_EXPORT int dg_integrate_outputs(const double *x0, const double *p, const double *tgrid, int nt, double rtol,
+                                   const double *atol, double h0, double hmax, long max_steps, int adaptive,
+                                   double max_state, double *out, long *stats, double *t_fail, double *y,
+                                   int n_threads, double *seconds) {
+  *seconds = 0.0;
+  dg_share *sh = (dg_share *)calloc(1, sizeof(dg_share));
+  dg_out_mem m;
+  if (!sh || !dg_out_alloc(&m)) {
+    free(sh);
+    return DG_ERR_MEMORY;
+  }
+  atomic_store(&sh->refs, 1);
+  sh->tgrid = tgrid; sh->traj = out; sh->p = p; sh->y = y; sh->nt = nt;
+  int helper = 0;
+#if DG_HELPER
+  if (n_threads > 1) {
+    pthread_t th;
+    pthread_attr_t attr;
+    atomic_store(&sh->refs, 2);
+    if (!pthread_attr_init(&attr)) {
+      pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+      helper = !pthread_create(&th, &attr, dg_helper, sh);
+      pthread_attr_destroy(&attr);
+    }
+    if (!helper) atomic_store(&sh->refs, 1);
+  }
+#endif
+  double t0 = dg_now();
+  int code = dg_run(x0, p, tgrid, nt, rtol, atol, h0, hmax, max_steps, adaptive, max_state, out, stats, t_fail,
+                    &sh->published);
+  *seconds = dg_now() - t0;
+  atomic_store(&sh->finished, 1);
+  /* Take every row the helper has not claimed, then wait for the one it may be computing. */
+  int from = atomic_exchange(&sh->next, nt);
+  int upto = atomic_load_explicit(&sh->published, memory_order_acquire);
+  for (int k = from; k < upto; ++k)
+    if (dg_out_row(&m, sh, k)) atomic_store(&sh->out_flag, 1);
+  while (atomic_load(&sh->in_flight)) {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+  }
+  int failed = atomic_load(&sh->out_flag);
+  dg_out_free(&m);
+  dg_share_release(sh);
+  if (code != 0) return code;
+  return failed ? DG_ERR_OUTPUT : 0;
+}
+#endif
+
+/*
+ * What one step is made of, timed here in C (no call overhead): nanoseconds per evaluation of f, of
+ * the Jacobian [df/dx, df/dt] (which returns f too), of the LU of W = I/(h gamma) - J, and of one
+ * forward and back substitution, each the median of 5 blocks of reps calls at (t, x). For the
+ * benchmarks' account of the floor, steps x cost per step. Returns nonzero on failure.
+ */
+static volatile double dg_sink;
+
+static double dg_now(void) {
+  struct timespec ts;
+  timespec_get(&ts, TIME_UTC);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static double dg_median5(double *v) {
+  for (int i = 1; i < 5; ++i)
+    for (int j = i; j > 0 && v[j] < v[j - 1]; --j) { double s = v[j]; v[j] = v[j - 1]; v[j - 1] = s; }
+  return v[2];
+}
+
+DG_EXPORT int dg_step_costs(double t, const double *x, const double *p, int reps, double *ns) {
+  const int n = DG_NX;
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
+  dg_rhs_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  dg_jac_work(&a2, &r2, &i2, &w2);
+  if (a2 > sz_arg) sz_arg = a2;
+  if (r2 > sz_res) sz_res = r2;
+  if (i2 > sz_iw) sz_iw = i2;
+  if (w2 > sz_w) sz_w = w2;
+  double *mem = (double *)calloc((size_t)(3 * n + 3 * n * (n + 1)) + (size_t)sz_w, sizeof(double));
+  int *piv = (int *)calloc((size_t)n, sizeof(int));
+  casadi_int *iw = (casadi_int *)calloc((size_t)(sz_iw > 0 ? sz_iw : 1), sizeof(casadi_int));
+  const casadi_real **arg = (const casadi_real **)calloc((size_t)sz_arg, sizeof(casadi_real *));
+  casadi_real **res = (casadi_real **)calloc((size_t)sz_res, sizeof(casadi_real *));
+  int code = 0;
+  if (!mem || !piv || !iw || !arg || !res || reps < 1) { code = 1; goto out; }
+  double *f = mem, *b = f + n, *y = b + n, *jac = y + n, *W = jac + (size_t)n * (n + 1), *W0 = W + (size_t)n * (n + 1);
+  double *work = W0 + (size_t)n * (n + 1);
+  dg_ctx ctx = {n, arg, res, iw, work, p, 0.0};
+  double blocks[5], sink = 0.0;
+  memcpy(y, x, (size_t)n * sizeof(double));
+  for (int part = 0; part < 4 && !code; ++part) {
+    for (int blk = 0; blk < 5 && !code; ++blk) {
+      double t0 = dg_now();
+      for (int k = 0; k < reps; ++k) {
+        if (part == 0) {
+          code |= dg_eval_f(&ctx, t + 1e-9 * k, y, f);
+          sink += f[0];
+        } else if (part == 1) {
+          code |= dg_eval_fj(&ctx, t + 1e-9 * k, y, f, jac);
+          sink += jac[0];
+        } else if (part == 2) {
+          for (int i = 0; i < n * n; ++i) W[i] = W0[i];
+          if (!dg_lu(W, piv, n)) code = 1;
+          sink += W[0];
+        } else {
+          for (int i = 0; i < n; ++i) b[i] = f[i] + 1e-9 * k;
+          dg_lu_solve(W, piv, n, b);
+          sink += b[0];
+        }
+      }
+      blocks[blk] = (dg_now() - t0) / reps * 1e9;
+      if (part == 1 && blk == 4) {
+        /* The Newton matrix of a typical step (h = 1e-3) for the LU and substitution timings. */
+        for (int j = 0; j < n; ++j)
+          for (int i = 0; i < n; ++i) W0[i + j * n] = (i == j ? 1.0 / (1e-3 * R_GAMMA) : 0.0) - jac[i + j * n];
+        for (int i = 0; i < n * n; ++i) W[i] = W0[i];
+        if (!dg_lu(W, piv, n)) code = 1;
+      }
+    }
+    ns[part] = dg_median5(blocks);
+  }
+  dg_sink = sink;  /* keeps the timed work from being optimised away */
+out:
   free(mem); free(piv); free(iw); free((void *)arg); free(res);
   return code;
 }

@@ -23,7 +23,7 @@ from ..registry import BACKENDS, ExperimentResult, Knob, experiment, sweep
 
 SETTLE = 10.0  # [s] start of the window of the steady tracking metrics
 #: Default backend of the ball-and-plate tracking runs and their tolerances.
-BACKEND = "casadi"
+BACKEND = "rodas"
 RTOL, ATOL = 1e-8, 1e-10
 
 

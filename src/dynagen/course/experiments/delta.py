@@ -44,7 +44,7 @@ RANK_RTOL = 1e-3
 #: The noise floor of Sigma (integrator rtol 1e-8, quadrature): below it a singular value is not resolved.
 NOISE_RTOL = 1e-9
 #: Default backend of every Delta experiment and its tolerances (the knob ``backend`` changes the backend).
-BACKEND = "casadi"
+BACKEND = "compiled"
 RTOL, ATOL = 1e-8, 1e-10
 
 
@@ -66,9 +66,7 @@ class _Tracking:
         """RMS (time average), max and final Cartesian error [m] after ``transient`` s, peak |tau| [N m], real-time
         factor."""
         m = self.sim.metrics(transient=transient, settle_tol=settle_tol)
-        # RMS as a time average (trapezoid on the grid), over the window after the transient.
-        rms = time_rms(self.t, self.cartesian_error, (self.t[0] + transient, self.t[-1]))
-        out = {"rms_error_m": rms, "max_error_m": m["max_error"], "final_error_m": m["final_error"],
+        out = {"rms_error_m": m["rms_error"], "max_error_m": m["max_error"], "final_error_m": m["final_error"],
                "peak_torque_Nm": m["peak_input"]}
         if settle_tol is not None:
             out[f"settling_time_{settle_tol * 1e3:g}mm_s"] = m["settling_time"]
@@ -83,7 +81,7 @@ def _track(controller, t, x0, robot, backend=BACKEND, verbose=True) -> _Tracking
         print(f"  simulating {controller.name} on {controller.reference.path.name!r}, t = {t[0]:g} .. {t[-1]:g} s "
               f"({backend}) ...", flush=True)
     t_start = time.perf_counter()
-    res = track(robot, controller, t, x0, backend=backend, rtol=RTOL, atol=ATOL)
+    res = track(robot, controller, t, x0, backend=backend, coordinates="error", rtol=RTOL, atol=ATOL)
     if verbose:
         print(f"  ... integrated in {res.wall_time:.2f} s (real-time factor {res.real_time_factor:.1f}; "
               f"{time.perf_counter() - t_start:.2f} s with graph construction)", flush=True)
@@ -281,6 +279,12 @@ def _sci(x: float) -> str:
     return f"{x:.0e}".replace("e-0", "e-").replace("e+0", "e")
 
 
+def _span(summary) -> str:
+    """A rank range over the windows: ``2`` or ``1..2``."""
+    lo, hi = summary["rank_min"], summary["rank_max"]
+    return f"{lo}" if lo == hi else f"{lo}..{hi}"
+
+
 def _run_text(t, backend) -> str:
     dt = float(t[1] - t[0])
     return (f"Simulated {t[-1] - t[0]:.4g} s, output every {dt * 1e3:.3g} ms ({t.size} samples), {backend} backend, "
@@ -361,7 +365,7 @@ PD_KNOBS = (_gain_knob("kp", 1500, "N m/rad", "K_P of eq. (4)"), _gain_knob("kd"
 
 
 @experiment("delta-pd-step", "Delta robot, PD + gravity compensation (eq. 4): set-point step to (0, 0.3, -0.3)",
-            knobs=_knobs(1.5, *PD_KNOBS), model=DeltaRobot)
+            knobs=_knobs(1.5, *PD_KNOBS, backend="rodas"), model=DeltaRobot)
 def pd_step(outdir: Path, settings) -> ExperimentResult:
     """PD + gravity compensation (eq. 4, the slides' K_P, K_D) from the rest pose to the slides' goal, as a
     set-point step; settling time and the torque a step asks for."""
@@ -369,7 +373,7 @@ def pd_step(outdir: Path, settings) -> ExperimentResult:
 
 
 @experiment("delta-pd-quintic", "Delta robot, PD + gravity compensation (eq. 4): quintic move to (0, 0.3, -0.3)",
-            knobs=_knobs(1.5, *PD_KNOBS), model=DeltaRobot)
+            knobs=_knobs(1.5, *PD_KNOBS, backend="rodas"), model=DeltaRobot)
 def pd_quintic(outdir: Path, settings) -> ExperimentResult:
     """PD + gravity compensation (eq. 4) to the slides' goal along a 1 s quintic rest-to-rest move."""
     return _pd_run(Path(outdir), "quintic", settings)
@@ -682,13 +686,13 @@ def adaptive_figure8(outdir: Path, settings) -> ExperimentResult:
             _finding("delta.sigma-rank", "Delta robot, parameter convergence: \"in neither case the convergence "
                      "condition is satisfied\"", "confirmed with caveat",
                      "rank $\\Sigma < 3$ on the circle and on the figure-eight",
-                     f"it depends on the tolerance: above the noise floor ({NOISE_RTOL:g} sigma_max) every window "
-                     f"of the figure-eight has rank {int(fine.rank.min())}, but at {RANK_RTOL:g} sigma_max the rank "
-                     f"is {sr['rank_min']}..{sr['rank_max']} and with R = 30 the slowest estimation direction has a "
+                     f"it depends on the tolerance: above the noise floor ({_sci(NOISE_RTOL)} sigma_max) every "
+                     f"window of the figure-eight has rank {int(fine.rank.min())}, but at {_sci(RANK_RTOL)} "
+                     f"sigma_max the rank is {_span(sr)} and with R = 30 the slowest estimation direction has a "
                      f"time constant of about {tc[-1]:.2g} s: no convergence within the run. On the circle the "
                      "slowest direction is slower still (delta-adaptive-circle)", name,
                      f"Sigma over 5 s windows: condition {sr['condition_median']:.3g}, rank at 1e-3 "
-                     f"{sr['rank_min']}..{sr['rank_max']}", basis="simulation"),
+                     f"{_span(sr)}", basis="simulation"),
         ]
     return res
 
@@ -724,7 +728,7 @@ def workspace(outdir: Path, settings) -> ExperimentResult:
     print(f"  ... {len(wv.points)} points, {t_build:.1f} s; checking the slides' paths ...", flush=True)
     checks = slide_path_checks(robot, wv)
     print("  Monte Carlo volume study ...", flush=True)
-    study = working_volume_study(robot, mc_points=40000, alphas=(alpha,))
+    study = working_volume_study(robot, mc_points=40000, alphas=(alpha,), volume=wv)
     solid = study["solids"][f"alpha={alpha:g}"]
     hull = ConvexHullVolume(wv.points)
     z_near = _nearest_inside_z(robot)
@@ -837,7 +841,8 @@ def workspace(outdir: Path, settings) -> ExperimentResult:
 
 
 # --------------------------------------------------------------------------- Monte Carlo sweeps
-def _delta_sweep(make_controller, make_path, t_final: float, threshold: float):
+def _delta_sweep(make_controller, make_path, t_final: float, threshold: float, atol_q: float = 1e-8,
+                 rtol: float = 1e-4):
     """Sweep parts for one Delta law: the true masses drawn within +-20 %, the controller's model nominal.
 
     Draws: m_n, m_B, m_c, m_A and I_A of the plant each uniform in [0.8, 1.2] x
@@ -869,8 +874,19 @@ def _delta_sweep(make_controller, make_path, t_final: float, threshold: float):
         err = np.linalg.norm(X - X_d[None], axis=2)
         return np.sqrt(np.mean(err[:, keep] ** 2, axis=1))
 
-    return {"build": build, "sample": sample, "metric": metric, "success": lambda v: v < threshold}
+    # The integrator's options (RODAS4 in error coordinates): atol per state, q [rad], then q' [rad/s] and the
+    # law's own states (pi_hat) 100 times looser. atol on q sits below the tracking error it resolves.
+    nz = make_controller(ref).nz
+    return {"build": build, "sample": sample, "metric": metric, "success": lambda v: v < threshold,
+            "options": {"rtol": rtol, "atol": [atol_q] * 3 + [100 * atol_q] * (3 + nz)}}
 
+
+# The tolerances of each sweep keep every run's metric within 1e-4 (relative) and q within 1e-7 rad of a
+# tight run (tests/test_sweep.py checks each). The adaptive laws track to about 1e-6 m: rtol 1e-4 with atol
+# 1e-8 rad on q does it (BENCHMARKS.md: 2e-5 and 2e-8 on 8 runs of 20 s) at a fortieth of the cost of rtol
+# 1e-6 (4.4 s against 171 s for 1,000 runs of 20 s of the figure-eight). Computed torque and backstepping on
+# the circle track to 1e-7 m, where those tolerances miss the metric by 9e-4 and even rtol 1e-6 with atol
+# 1e-8 by 1.3e-4: they integrate at rtol 1e-6 with atol 1e-10 rad on q.
 
 _SWEEP_DOC = _delta_sweep.__doc__
 def _course_circle():
@@ -878,9 +894,9 @@ def _course_circle():
 
 
 sweep("delta-ct-circle", "rms_error_after_1s_m", "Computed torque on the circle reading. " + _SWEEP_DOC)(
-    lambda: _delta_sweep(ComputedTorque, _course_circle, 10.0, 1e-3))
+    lambda: _delta_sweep(ComputedTorque, _course_circle, 10.0, 1e-3, atol_q=1e-10, rtol=1e-6))
 sweep("delta-bs-circle", "rms_error_after_1s_m", "Backstepping on the circle reading. " + _SWEEP_DOC)(
-    lambda: _delta_sweep(Backstepping, _course_circle, 10.0, 1e-3))
+    lambda: _delta_sweep(Backstepping, _course_circle, 10.0, 1e-3, atol_q=1e-10, rtol=1e-6))
 sweep("delta-adaptive-circle", "rms_error_after_1s_m", "Adaptive backstepping on the circle reading. " + _SWEEP_DOC)(
     lambda: _delta_sweep(AdaptiveBackstepping, _course_circle, 10.0, 1e-3))
 sweep("delta-adaptive-figure8", "rms_error_after_1s_m", "Adaptive backstepping on the figure-eight. " + _SWEEP_DOC)(

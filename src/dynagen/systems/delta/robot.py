@@ -648,12 +648,16 @@ class WorkingVolume:
         return self.shape.contains(X, tol=tol)
 
 
-def working_volume_study(robot=None, samples=30000, seed=0, mc_points=200000, alphas=(0.2, 0.05, 0.03)):
+def working_volume_study(robot=None, samples=30000, seed=0, mc_points=200000, alphas=(0.2, 0.05, 0.03),
+                         volume=None):
     """What r_alpha = 0.2 gives: alpha-shape volumes against the exact (IK-based) volume.
 
     The exact working volume (``DeltaRobot.in_working_volume``) is estimated by Monte Carlo over the
     alpha-shape's bounding box; each alpha-shape (and the convex hull) is scored by its volume and by
     the fraction of Monte Carlo points it misclassifies.
+
+    ``volume``: a :class:`WorkingVolume` of ``robot`` already built with ``alpha = alphas[0]``, used instead
+    of building it again (``samples`` is then its own; ``seed`` still seeds the Monte Carlo points).
 
     Returns
     -------
@@ -665,7 +669,13 @@ def working_volume_study(robot=None, samples=30000, seed=0, mc_points=200000, al
     from dynagen.workspace import AlphaShape, ConvexHullVolume
 
     robot = DeltaRobot() if robot is None else robot
-    wv = robot.working_volume(samples=samples, seed=seed, alpha=alphas[0])
+    if volume is None:
+        wv = robot.working_volume(samples=samples, seed=seed, alpha=alphas[0])
+    elif not isinstance(volume, WorkingVolume) or volume.alpha != alphas[0]:
+        raise ValueError(f"volume must be a WorkingVolume built with alpha = alphas[0] = {alphas[0]:g}, got "
+                         f"{getattr(volume, 'alpha', volume)!r}")
+    else:
+        wv, samples = volume, volume.samples
     lo, hi = wv.points.min(axis=0), wv.points.max(axis=0)
     rng = np.random.default_rng(seed + 1)
     P = rng.uniform(lo, hi, size=(int(mc_points), 3))
