@@ -323,9 +323,12 @@ def bench_closed_loops():
     s0 = _initial(plant, workload, x0_eight, t, x_ref)
     serial = per_call(lambda: integ_c.integrate_outputs(s0, plant.params, t, threads=1, rtol=1e-3,
                                                         atol=head_kw["atol"]), repeat=11)
+    traj_c, _ = integ_c.integrate(s0, plant.params, t, rtol=1e-3, atol=head_kw["atol"])
+    outputs_alone = per_call(lambda: integ_c.outputs(t, traj_c, plant.params), repeat=11)
     rows.append(("headline on one core: integration, then the grid outputs on the same thread (one C call)", serial,
-                 None, f"{serial / integ:.2f}× the integration: the outputs cost "
-                       f"{fmt_time(max(serial - integ, 0.0))} over the 2001 points when they cannot overlap"))
+                 None, f"{serial / integ:.2f}× the integration timed in the whole call above; the grid outputs "
+                       f"alone (`RodasIntegrator.outputs`, one thread) cost {fmt_time(outputs_alone)} over the "
+                       f"{t.size} points, what a call pays for them when they cannot overlap"))
     loose = dict(head_kw, atol=np.r_[[3e-7] * 3, [3e-5] * 3, [3e-6] * 3])
     r_l, call_l, integ_l = timed(workload, x0_eight, repeat=11, **loose)
     rows.append(("the same call with atol q 3e-7 rad, q' 3e-5, π̂ 3e-6", call_l, None,

@@ -95,10 +95,11 @@ def test_a_sweep_refuses_to_mix_integrators_where_there_is_no_compiler(monkeypat
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["delta-ct-circle", "delta-bs-circle", "delta-adaptive-circle",
-                                  "delta-adaptive-figure8"])
-def test_delta_sweep_tolerances_keep_each_metric_close_to_a_tight_run(name):
-    """Each Delta sweep's options (its spec's) keep every run's metric within 1e-4 (relative; a sweep report
-    prints 4 digits) and q within 1e-7 rad of a tight CVODES run of the same draw."""
+                                  "delta-adaptive-figure8", "ballplate-afl-circle"])
+def test_sweep_tolerances_keep_each_metric_close_to_a_tight_run(name):
+    """Each course sweep's options (its spec's over the engine's defaults) keep every run's metric within 1e-4
+    (relative; a sweep report prints 4 digits), and for the Delta q within 1e-7 rad, of a tight CVODES run of
+    the same draw."""
     from dynagen.course.registry import sweep_spec
     from dynagen.simulate import simulate_batch
     from dynagen.sweep import _options
@@ -106,11 +107,13 @@ def test_delta_sweep_tolerances_keep_each_metric_close_to_a_tight_run(name):
     spec = sweep_spec(name)
     plant, ctrl, t = loop = spec.build()
     opts = _options(spec, loop, None)
-    assert opts["backend"] == "rodas" and opts["coordinates"] == "error" and len(opts["atol"]) == plant.nx + ctrl.nz
+    assert opts["backend"] == "rodas"
     x0, P = spec.sample(np.random.default_rng(3), 3, plant)
     fast = simulate_batch(plant, x0, t, ctrl, params=P, **{**opts, "atol": np.array(opts["atol"])})
     tight = simulate_batch(plant, x0, t, ctrl, params=P, rtol=1e-11, atol=1e-13)
     assert fast.ok.all() and tight.ok.all()
     m_fast, m_tight = spec.metric(fast, plant, ctrl), spec.metric(tight, plant, ctrl)
     np.testing.assert_allclose(m_fast, m_tight, rtol=1e-4)
-    assert np.abs(fast.x[..., :3] - tight.x[..., :3]).max() < 1e-7
+    if name.startswith("delta"):
+        assert opts["coordinates"] == "error" and len(opts["atol"]) == plant.nx + ctrl.nz
+        assert np.abs(fast.x[..., :3] - tight.x[..., :3]).max() < 1e-7

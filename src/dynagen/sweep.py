@@ -44,10 +44,10 @@ __all__ = ["SweepSpec", "SweepResult", "run_sweep", "run_chunk", "spec_from_loca
 
 #: How a sweep integrates unless its spec or the call says otherwise (see :func:`dynagen.simulate.simulate_batch`):
 #: the compiled RODAS4 integrator at rtol 1e-6, atol 1e-8; ``coordinates`` is chosen per loop (``"error"``
-#: where the law has a reference state, else ``"plant"``). Measured against tight runs (rtol 1e-11) on the
-#: course's sweeps, that puts the per-run metric within 7e-7 (ball and plate) and 4e-7 (Delta, adaptive
-#: figure-eight) of its value, relative: closer than the mapped CVODES runs at rtol 1e-8, atol 1e-10 that
-#: the engine used before (2e-6 and 7e-6), and far below the 4 significant digits a sweep report prints.
+#: where the law has a reference state, else ``"plant"``). On the ball and plate's sweep that puts the per-run
+#: metric within 7e-7 (relative) of tight runs (rtol 1e-11), closer than the mapped CVODES runs at rtol 1e-8,
+#: atol 1e-10 that the engine used before (2e-6). A spec states its own where its loop needs other ones: the
+#: Delta's sweeps do (:mod:`dynagen.course.experiments.delta`), each checked against tight runs.
 DEFAULT_OPTIONS = {"backend": "rodas", "rtol": 1e-6, "atol": 1e-8}
 
 
