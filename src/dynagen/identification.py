@@ -114,42 +114,33 @@ def rest_basis(t, period: float, harmonics: int):
     """
     T, N = _period(period), _harmonics(harmonics)
     t = np.asarray(t, dtype=float).reshape(-1)
-    w = 2 * math.pi / T
-    s1, c1 = np.sin(w * t), np.cos(w * t)
+    return tuple(np.stack(c, axis=-1) for c in _basis_columns(t, T, N, np.sin, np.cos))
+
+
+def _basis_columns(t, period, N, sin, cos):
+    """The columns of :func:`rest_basis` (three lists: value, first and second derivative), with ``sin`` and
+    ``cos`` of the array library at hand (numpy on a grid, CasADi on a symbol)."""
+    w = 2 * math.pi / period
+    s1, c1 = sin(w * t), cos(w * t)
     cols = ([], [], [])
     for l in range(2, N + 1):
         lw = l * w
-        s, c = np.sin(lw * t), np.cos(lw * t)
+        s, c = sin(lw * t), cos(lw * t)
         cols[0].append(s / lw - s1 / w)
         cols[1].append(c - c1)
         cols[2].append(w * s1 - lw * s)
     for l in range(2, N + 1):
         lw = l * w
-        s, c = np.sin(lw * t), np.cos(lw * t)
+        s, c = sin(lw * t), cos(lw * t)
         cols[0].append((1 - c) / lw - l * (1 - c1) / w)
         cols[1].append(s - l * s1)
         cols[2].append(lw * (c - c1))
-    return tuple(np.stack(c, axis=-1) for c in cols)
+    return cols
 
 
 def _symbolic_basis(t, period, N):
     """:func:`rest_basis` as CasADi expressions of the scalar ``t`` (three row vectors)."""
-    w = 2 * math.pi / period
-    s1, c1 = casadi.sin(w * t), casadi.cos(w * t)
-    cols = ([], [], [])
-    for l in range(2, N + 1):
-        lw = l * w
-        s, c = casadi.sin(lw * t), casadi.cos(lw * t)
-        cols[0].append(s / lw - s1 / w)
-        cols[1].append(c - c1)
-        cols[2].append(w * s1 - lw * s)
-    for l in range(2, N + 1):
-        lw = l * w
-        s, c = casadi.sin(lw * t), casadi.cos(lw * t)
-        cols[0].append((1 - c) / lw - l * (1 - c1) / w)
-        cols[1].append(s - l * s1)
-        cols[2].append(lw * (c - c1))
-    return tuple(casadi.horzcat(*c) for c in cols)
+    return tuple(casadi.horzcat(*c) for c in _basis_columns(t, period, N, casadi.sin, casadi.cos))
 
 
 @dataclass(frozen=True)

@@ -87,6 +87,17 @@ static int dg_eval_fj(dg_ctx *c, double t, const double *x, double *f, double *j
   return dg_jac(c->arg, c->res, c->iw, c->w, 0);
 }
 
+/* The work sizes of dg_rhs and dg_jac together: one work array serves both. */
+static void dg_work_sizes(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  casadi_int a2, r2, i2, w2;
+  dg_rhs_work(sz_arg, sz_res, sz_iw, sz_w);
+  dg_jac_work(&a2, &r2, &i2, &w2);
+  if (a2 > *sz_arg) *sz_arg = a2;
+  if (r2 > *sz_res) *sz_res = r2;
+  if (i2 > *sz_iw) *sz_iw = i2;
+  if (w2 > *sz_w) *sz_w = w2;
+}
+
 static int dg_all_finite(const double *v, int n) {
   for (int i = 0; i < n; ++i)
     if (!isfinite(v[i])) return 0;
@@ -166,13 +177,8 @@ static int dg_run(const double *x0, const double *p, const double *tgrid, int nt
                   double h0, double hmax, long max_steps, int adaptive, double max_state, double *out,
                   long *stats, double *t_fail, dg_published *published) {
   const int n = DG_NX;
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
-  dg_rhs_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  dg_jac_work(&a2, &r2, &i2, &w2);
-  if (a2 > sz_arg) sz_arg = a2;
-  if (r2 > sz_res) sz_res = r2;
-  if (i2 > sz_iw) sz_iw = i2;
-  if (w2 > sz_w) sz_w = w2;
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  dg_work_sizes(&sz_arg, &sz_res, &sz_iw, &sz_w);
   for (int i = 0; i < 5; ++i) stats[i] = 0;
   *t_fail = tgrid[0];
   if (nt < 2) return DG_ERR_BAD_ARGUMENT;
@@ -559,13 +565,8 @@ static double dg_median5(double *v) {
 
 DG_EXPORT int dg_step_costs(double t, const double *x, const double *p, int reps, double *ns) {
   const int n = DG_NX;
-  casadi_int sz_arg, sz_res, sz_iw, sz_w, a2, r2, i2, w2;
-  dg_rhs_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  dg_jac_work(&a2, &r2, &i2, &w2);
-  if (a2 > sz_arg) sz_arg = a2;
-  if (r2 > sz_res) sz_res = r2;
-  if (i2 > sz_iw) sz_iw = i2;
-  if (w2 > sz_w) sz_w = w2;
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  dg_work_sizes(&sz_arg, &sz_res, &sz_iw, &sz_w);
   double *mem = (double *)calloc((size_t)(3 * n + 3 * n * (n + 1)) + (size_t)sz_w, sizeof(double));
   int *piv = (int *)calloc((size_t)n, sizeof(int));
   casadi_int *iw = (casadi_int *)calloc((size_t)(sz_iw > 0 ? sz_iw : 1), sizeof(casadi_int));
