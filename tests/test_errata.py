@@ -85,7 +85,7 @@ def test_the_errata_hold_every_finding_once_and_nothing_else():
     recorded = {f["id"] for f in json.loads(experiments.read_text())["findings"]}
     # The slides' control laws and paths: each has a simulated finding.
     assert {"delta.eq5", "delta.eq6", "delta.adaptive-sign", "delta.circle-z", "delta.joint-box",
-            "delta.sigma-rank", "ballplate.pd", "ballplate.paths"} <= recorded
+            "delta.sigma-rank", "delta.adaptive-r", "ballplate.pd", "ballplate.paths"} <= recorded
 
 
 def test_text_findings_do_their_arithmetic_right():

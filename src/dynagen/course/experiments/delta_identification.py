@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ... import plots
+from ...findings import Finding
 from ...identification import filtered_derivatives, information_matrix, information_summary, least_squares
 from ...metrics import time_rms
 from ...simulate import track
@@ -489,9 +490,25 @@ def adaptive_excited(outdir: Path, settings) -> ExperimentResult:
             f"{traj.period:g} s instead of {SLIDES_PERIOD:.1f} s, so that an R designed from one period holds on "
             f"every later one. The comparison runs use the casadi backend (no C build for each law). The trajectory "
             f"is in {files[0]} and {files[1]}.")
-    return ExperimentResult(name, "Delta robot, adaptive backstepping on the designed exciting trajectory", m, figs,
-                            text, headline=["max_final_rel_error", "designed_trajectory_Rdesigned_within_1pct_from_s",
-                                      "figure_eight_R30_I_b_final_rel_error", "main_run_time_s", "wall_time_s"])
+    res = ExperimentResult(name, "Delta robot, adaptive backstepping on the designed exciting trajectory", m, figs,
+                           text, headline=["max_final_rel_error", "designed_trajectory_Rdesigned_within_1pct_from_s",
+                                     "figure_eight_R30_I_b_final_rel_error", "main_run_time_s", "wall_time_s"])
+    # What the runs say about the slides' conclusion, for the errata (dynagen run --all --errata records it).
+    worst8 = max(abs(m[f"figure_eight_R30_{n}_final_rel_error"]) for n in PI_NAMES)
+    res.findings = [Finding(
+        "delta.adaptive-r", "Delta robot, parameter convergence: the estimates along the slides' paths",
+        "confirmed with caveat", "with $R = 30 I$ the estimates $\\hat\\pi$ do not converge to $\\pi$ on the "
+        "circle or the figure-eight",
+        f"confirmed for R = 30 I (on the figure-eight an estimate is still {100 * worst8:.0f} % off after "
+        f"{tf:g} s), but on the figure-eight the cause is R, not the path: Sigma over the run has full rank, and "
+        f"R = (tau_R / K_d) Sigma / T with tau_R = {tau_R:g} s brings every estimate within 1 % from "
+        f"{m['figure_eight_Rown_within_1pct_from_s']:.3g} s. On the circle Sigma is near-singular (its "
+        f"condition is in delta-excitation); a designed exciting trajectory with its R converges from "
+        f"{m['designed_trajectory_Rdesigned_within_1pct_from_s']:.3g} s, at rest at both ends",
+        f"`make`: [out/report.md, {name}](../out/report.md#{name}): final estimates with R = 30 I and with R "
+        f"designed from Sigma on the designed trajectory, the circle and the figure-eight",
+        "simulation").as_dict()]
+    return res
 
 
 # ------------------------------------------------------------------------------------------------ identification
