@@ -485,6 +485,8 @@ def _make_split(out) -> dict:
 @section("The course: `make`")
 def bench_make():
     """``make`` is ``make derive`` (a no-op here) and ``dynagen run --all`` (every experiment, the report)."""
+    from dynagen.cli import _default_jobs
+
     env = dict(os.environ, PYTHONHASHSEED="0")
     with tempfile.TemporaryDirectory() as tmp:
         # A first run builds (or loads) every experiment's compiled libraries into the cache, as the first
@@ -505,7 +507,7 @@ def bench_make():
     total = t_run + t_derive
     verdict = "met" if total <= 15.0 else f"**missed by {total - 15.0:.1f} s**"
     return [("`make` on a warm cache: no-op derive + `dynagen run --all` (every experiment, the report)", total, 15.0,
-             f"{verdict}; the experiments run on {_cores()} worker processes (`--jobs`, default the usable cores) "
+             f"{verdict}; the experiments run on {_default_jobs()} worker processes (`--jobs`, default the usable cores) "
              f"and their own times add up to {sum(s for s, _ in per):.1f} s, the largest {top}. "
              f"Of one run in one process (`--jobs 1`, {split['total']:.1f} s): {split['simulate']:.1f} s in `simulate` (graphs, code generation, "
              f"integration, outputs), {split['plots']:.1f} s saving the PNG figures (`plots.save`: layout and "
@@ -514,13 +516,6 @@ def bench_make():
             ("no-op `dynagen derive` of every script", t_derive, None, ""),
             ("the first `dynagen run --all` in this process's cache state", first, None,
              "builds the compiled libraries it does not find in the cache")]
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
 
 
 def machine():

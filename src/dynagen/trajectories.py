@@ -70,9 +70,18 @@ class Path:
     def evaluate(self, t, order: int = 2):
         """Numeric ``(p, p', ..., p^(order))`` on a grid ``t`` (N,), each of shape (N, n)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        outs = self.function(order).map(t.size)(t.reshape(1, -1))
+        # The mapped function of a grid size is kept (a few sizes), as the function of an order is: building it
+        # costs as much as evaluating it on a 20,000-point grid.
+        key = (order, t.size)
+        if key not in self._fns:
+            mapped = [k for k in self._fns if isinstance(k, tuple)]
+            for k in mapped[:max(0, len(mapped) - 3)]:
+                del self._fns[k]
+            self._fns[key] = self.function(order).map(t.size)
+        outs = self._fns[key](t.reshape(1, -1))
         outs = outs if isinstance(outs, (list, tuple)) else [outs]
-        return tuple(np.asarray(o).T for o in outs)
+        # An (n, N) DM holds its entries column by column, i.e. point by point: read as (N, n) without a transpose.
+        return tuple(np.array(o.elements()).reshape(t.size, o.size1()) for o in outs)
 
 
 def _center(center):
