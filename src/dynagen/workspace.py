@@ -1043,4 +1043,5 @@ def plot_volume(
         if checked and j == 0:
             ax.legend(loc="upper left", fontsize=8)
     fig.suptitle(title if title is not None else repr(shape), fontsize=10)
-    fig.savefig(os.fspath(filename), format="png")
+    # Compression level 1 (as dynagen.plots.save): a third of the default's encoding time, slightly larger files.
+    fig.savefig(os.fspath(filename), format="png", pil_kwargs={"compress_level": 1})

@@ -92,8 +92,19 @@ def _path_summary(robot, t, X, volume=None):
 def _nearest_z(accept, xy_path, z_bad, z_good, iters=60):
     """The z nearest ``z_bad`` (towards ``z_good``) at which ``accept(X).all()`` holds for the horizontal
     path ``xy_path`` (N, 2), by bisection; ``z_good`` must be accepted and ``z_bad`` not."""
+    worst = [0]
+
     def ok(zz):
-        return bool(np.all(accept(np.column_stack([xy_path, np.full(len(xy_path), zz)]))))
+        X = np.column_stack([xy_path, np.full(len(xy_path), zz)])
+        # The point that failed last is the likeliest to fail again: tried alone first, it settles about half
+        # of the bisection's steps at the cost of one point; the answer is the same.
+        if not np.all(accept(X[worst[0]:worst[0] + 1])):
+            return False
+        good = np.asarray(accept(X))
+        if good.all():
+            return True
+        worst[0] = int(np.argmin(good))
+        return False
     if not ok(z_good) or ok(z_bad):
         raise ValueError(f"bisection needs an accepted z_good={z_good} and a rejected z_bad={z_bad}")
     for _ in range(iters):
