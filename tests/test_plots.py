@@ -40,3 +40,41 @@ def test_thin_redraws_long_lines_and_leaves_the_rest():
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+_FIGURES = r"""
+import hashlib, sys
+import numpy as np
+from dynagen import plots
+if sys.argv[1] == "off":
+    plots._share_mathtext_cache = lambda: None
+t = np.linspace(0, 20, 2001)
+out = []
+for r in range(3):
+    fig, axes = plots.figure(2, 1, sharex=True)
+    for k, ax in enumerate(axes[:, 0]):
+        ax.plot(t, np.abs(np.sin(t)) * 10.0 ** (-3 * k - 3) + 1e-14, label=f"$q_{r + 1} - q_{{d,{k + 1}}}$")
+        ax.set_yscale("log")
+        ax.legend(fontsize=7 + r)
+        ax.set_ylabel(r"$\hat\pi$ [1]")
+    path = plots.save(fig, sys.argv[2] + f"/f{r}.png")
+    out.append(hashlib.sha256(path.read_bytes()).hexdigest())
+import matplotlib.mathtext as mt
+print(" ".join(out), getattr(mt.MathTextParser._parse_cached, "_dynagen_shared", False))
+"""
+
+
+def test_typeset_math_shared_between_figures_changes_no_pixel(tmp_path):
+    """The shared mathtext cache (plots._share_mathtext_cache) gives the same PNG bytes as matplotlib's own
+    per-figure cache, figure after figure, in fresh processes."""
+    import subprocess
+    import sys
+
+    runs = {}
+    for mode in ("off", "on"):
+        (tmp_path / mode).mkdir()
+        out = subprocess.run([sys.executable, "-c", _FIGURES, mode, str(tmp_path / mode)], capture_output=True,
+                             text=True, check=True).stdout.split()
+        runs[mode] = out
+    assert runs["on"][:3] == runs["off"][:3]
+    assert runs["on"][3] == "True" and runs["off"][3] == "False"

@@ -9,12 +9,52 @@ import numpy as np
 __all__ = ["figure", "save", "time_series", "states", "tracking"]
 
 
+def _share_mathtext_cache() -> None:
+    """Let every figure reuse the typeset math of the others.
+
+    matplotlib caches typeset math (``$10^{-6}$`` tick labels, ``$q_1 - q_{d,1}$`` legends) per renderer,
+    that is per figure, so each figure typesets its labels again: about 30 % of saving a figure with log
+    axes (measured: 0.49 s against 0.34 s). The typeset result depends only on the output type, the text,
+    the dpi, the font and the rendering flags, all in this cache's key; where matplotlib's private method
+    is not what this expects, nothing is changed (the figures are the same either way, only slower).
+    """
+    import inspect
+    from collections import OrderedDict
+
+    from matplotlib import mathtext
+
+    method = mathtext.MathTextParser.__dict__.get("_parse_cached")
+    plain = getattr(method, "__wrapped__", None)
+    if plain is None or getattr(method, "_dynagen_shared", False):
+        return
+    if list(inspect.signature(plain).parameters) != ["self", "s", "dpi", "prop", "antialiased", "load_glyph_flags"]:
+        return
+
+    store = OrderedDict()
+
+    def shared(self, s, dpi, prop, antialiased, load_glyph_flags):
+        # The parser instance adds nothing but its output type (its parser proper is a class attribute).
+        key = (self._output_type, s, dpi, prop, antialiased, load_glyph_flags)
+        if key in store:
+            store.move_to_end(key)
+            return store[key]
+        out = store[key] = plain(self, s, dpi, prop, antialiased, load_glyph_flags)
+        if len(store) > 1024:
+            store.popitem(last=False)
+        return out
+
+    shared._dynagen_shared = True
+    mathtext.MathTextParser._parse_cached = shared
+
+
 def figure(nrows=1, ncols=1, **kw):
     """A matplotlib figure with the non-interactive Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    _share_mathtext_cache()
 
     kw.setdefault("figsize", (4.2 * ncols + 1.5, 2.6 * nrows + 0.8))
     return plt.subplots(nrows, ncols, squeeze=False, **kw)
