@@ -154,7 +154,7 @@ def _cmd_run(args) -> int:
         (folder / "results").mkdir(parents=True, exist_ok=True)
     results = {}
     durations = _read_durations(out)
-    runs = _run_experiments(reg, names, changes, folders, args.jobs, durations)
+    runs = _run_experiments(reg, names, changes, settings, folders, args.jobs, durations)
     for k, (name, result, log, took) in enumerate(runs, 1):
         durations[name] = round(took, 3)
         s, folder = settings[name], folders[name]
@@ -203,11 +203,18 @@ def _run_batch(batch):
     done = []
     for name, changes, folder in batch:
         buf = io.StringIO()
-        t0 = time.perf_counter()
         with contextlib.redirect_stdout(buf):
-            result = reg[name].run(Path(folder), reg[name].settings(changes))
-        done.append((name, result, buf.getvalue(), time.perf_counter() - t0))
+            # Settings are rebuilt here from the changes: they hold the model, which is not shipped.
+            result, seconds = _run_one(reg[name], reg[name].settings(changes), folder)
+        done.append((name, result, buf.getvalue(), seconds))
     return done
+
+
+def _run_one(experiment, settings, folder):
+    """``experiment`` run into ``folder`` at ``settings``: its result and the seconds it took."""
+    t0 = time.perf_counter()
+    result = experiment.run(Path(folder), settings)
+    return result, time.perf_counter() - t0
 
 
 _DURATIONS = ".durations.json"
@@ -230,9 +237,10 @@ def _write_durations(out: Path, durations: dict) -> None:
     (out / _DURATIONS).write_text(json.dumps(dict(sorted(durations.items())), indent=1) + "\n")
 
 
-def _run_experiments(reg, names, changes, folders, jobs: int, durations=None):
+def _run_experiments(reg, names, changes, settings, folders, jobs: int, durations=None):
     """Yield ``(name, result, log, seconds)`` per experiment: in this process, printing as it runs, with
-    ``jobs == 1`` (or one batch); else on ``jobs`` worker processes, each result as its batch finishes.
+    ``jobs == 1`` (or one batch), at ``settings`` (each name's, built by the caller); else on ``jobs`` worker
+    processes, which rebuild them from ``changes``, each result as its batch finishes.
 
     Experiments that share an in-process result (:attr:`dynagen.course.registry.Experiment.shares`) form one
     batch, so it is computed once; every other experiment is a batch of its own. On workers the batches
@@ -252,10 +260,9 @@ def _run_experiments(reg, names, changes, folders, jobs: int, durations=None):
     jobs = min(jobs, len(batches))
     if jobs <= 1:
         for batch in batches:
-            for name, ch, folder in batch:
-                t0 = time.perf_counter()
-                result = reg[name].run(Path(folder), reg[name].settings(ch))
-                yield name, result, "", time.perf_counter() - t0
+            for name, _, folder in batch:
+                result, seconds = _run_one(reg[name], settings[name], folder)
+                yield name, result, "", seconds
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed

@@ -296,6 +296,11 @@ def _floor(tr) -> float:
     return RTOL * float(np.abs(tr.X_d).max()) + ATOL
 
 
+def _error_text(value: float, floor: float, fmt: str) -> str:
+    """A Cartesian error [m] as text, ``fmt`` at or above ``floor``, else said to be below the resolution."""
+    return f"{value:{fmt}} m" if value >= floor else f"below the integrator's resolution ({floor:.0e} m)"
+
+
 def _circle_reading_text(z) -> str:
     if z == CIRCLE_Z:
         return (f"The slides' circle (0.08 cos 0.23t, 0.08 sin 0.23t, -0.03) is out of reach for every chain at the "
@@ -330,8 +335,7 @@ def _pd_run(outdir, kind, settings):
             f"a quintic rest-to-rest move of {duration:g} s (s = 10u^3 - 15u^4 + 6u^5), mapped to joint space "
             "exactly through the generated joint_reference")
     floor = _floor(tr)
-    final = (f"{m['final_error_m']:.1e} m" if m["final_error_m"] >= floor else
-             f"below the integrator's resolution ({floor:.0e} m)")
+    final = _error_text(m["final_error_m"], floor, ".1e")
     text = (f"PD with gravity compensation, eq. (4): tau = K_P e + K_D e' + G(q) with e = q_d - q, "
             f"{_gains_text(ctrl)}{_slides_gains(settings, 'kp', 'kd')}. Initial state: at rest at the rest pose "
             f"X = {REST_POINT} m (q = {_fmt_vec(x0[:3])} rad). Reference: the slides' goal {GOAL_POINT} m as {move}. "
@@ -501,8 +505,7 @@ def bs_circle(outdir: Path, settings) -> ExperimentResult:
     floor = _floor(tr)
     title = "Delta robot, backstepping (eq. 6) on the slides' circle"
     figs = _tracking_figures(outdir, name, ref, tr, title)
-    after = (f"{m['rms_error_after_1s_m']:.2g} m" if m["rms_error_after_1s_m"] >= floor else
-             f"below the integrator's resolution ({floor:.0e} m)")
+    after = _error_text(m["rms_error_after_1s_m"], floor, ".2g")
     text = (f"Backstepping, eq. (6), with e = q - q_d, q'_r = q'_d - Lambda e, q''_r = q''_d - Lambda e', "
             f"s = q' - q'_r and tau = M q''_r + C q'_r + G - K_d s - e, {_gains_text(ctrl)}"
             f"{_slides_gains(settings, 'kd', 'lam')}. The coupling term is -e, not the printed +J^T e: with "
