@@ -32,12 +32,12 @@ from __future__ import annotations
 
 import copy
 import importlib
-import importlib.util
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from .codegen.files import exec_file
 from .codegen.manifest import StaleGeneratedCodeError, check_module_fresh
 
 __all__ = ["Model", "StaleModelError", "load_generated"]
@@ -54,15 +54,7 @@ def _import_file(path: Path):
     name = f"dynagen_user_{tag}.{path.stem}"
     if name in sys.modules:
         return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    try:
-        spec.loader.exec_module(module)
-    except BaseException:
-        del sys.modules[name]
-        raise
-    return module
+    return exec_file(name, path)
 
 
 def load_generated(system: str, backend: str = "numpy", path=None):

@@ -25,14 +25,13 @@ The same function serves ``make derive`` (the course's scripts into
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .files import read_stamp, write_if_changed
+from .files import exec_file, read_stamp, write_if_changed
 from .manifest import (MANIFEST_SUFFIX, Manifest, compute_hash, package_parent, read_manifest, stale_reason,
                        sympy_version, toolkit_files)
 
@@ -153,14 +152,7 @@ def _run_script(script: Path) -> list:
         raise DeriveError(f"{script}: its name {name!r} is already the module {sys.modules[name]!r}; rename the script")
     sys.path.insert(0, str(folder))
     try:
-        spec = importlib.util.spec_from_file_location(name, script)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        try:
-            spec.loader.exec_module(module)
-        except BaseException:
-            sys.modules.pop(name, None)
-            raise
+        module = exec_file(name, script)
         if not callable(getattr(module, "build", None)):
             raise DeriveError(f"{script} defines no build(): a derivation script returns its system(s) from build()")
         from ..authoring import AuthoringError
