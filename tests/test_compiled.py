@@ -66,6 +66,34 @@ def test_library_is_rebuilt_when_inputs_change_and_stale_one_refused(tmp_path):
 
 
 @needs_cc
+def test_a_library_built_before_is_found_without_generating_its_source(tmp_path, monkeypatch):
+    """The index keyed on the serialized functions: a function rebuilt the same way finds its library with no C
+    written; a changed function, a deleted library or a damaged index writes the source again."""
+    x = casadi.SX.sym("x")
+
+    def make(power):
+        return casadi.Function("h", [x], [casadi.sin(x) ** power])
+
+    compile_functions([make(2)], "idx", directory=tmp_path)
+    written = []
+    real = compiled._generate_c
+    monkeypatch.setattr(compiled, "_generate_c", lambda *a, **k: written.append(a[1]) or real(*a, **k))
+    h = compile_functions([make(2)], "idx", directory=tmp_path)["h"]
+    assert written == [] and float(h(0.5)) == pytest.approx(np.sin(0.5) ** 2, rel=1e-15)
+    h3 = compile_functions([make(3)], "idx", directory=tmp_path)["h"]
+    assert written == ["idx"] and float(h3(0.5)) == pytest.approx(np.sin(0.5) ** 3, rel=1e-15)
+    assert len(list(tmp_path.glob("idx_*.so"))) == 2 and len(list(tmp_path.glob("idx_*.index"))) == 2
+    for so in tmp_path.glob("idx_*.so"):
+        so.unlink()
+    compile_functions([make(2)], "idx", directory=tmp_path)
+    assert written == ["idx", "idx"]
+    for index in tmp_path.glob("idx_*.index"):
+        index.write_text("{not json")
+    h = compile_functions([make(2)], "idx", directory=tmp_path)["h"]
+    assert written == ["idx", "idx", "idx"] and float(h(0.5)) == pytest.approx(np.sin(0.5) ** 2, rel=1e-15)
+
+
+@needs_cc
 def test_library_built_for_another_machine_is_refused(tmp_path):
     x = casadi.SX.sym("x")
     compile_functions([casadi.Function("g", [x], [2 * x])], "foreign", directory=tmp_path)

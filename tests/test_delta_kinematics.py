@@ -461,3 +461,34 @@ def test_runtime_imports_no_sympy_or_jinja2():
     code = ("import sys, dynagen.systems.delta, dynagen.generated.delta_numpy; "
             "heavy = [m for m in ('sympy', 'jinja2') if m in sys.modules]; assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_smallest_singular_value_is_the_svds_to_rounding():
+    """The Gram-eigenvalue route against the SVD: random, ill-conditioned, rank-deficient and symmetric matrices
+    (two equal singular values at the centre of the workspace), the Delta's own Phi_X, any batch shape."""
+    from dynagen.systems.delta.robot import _smallest_singular_value as smallest
+
+    rng = np.random.default_rng(7)
+    A = rng.normal(size=(4000, 3, 3))
+    U, _, Vt = np.linalg.svd(rng.normal(size=(300, 3, 3)))
+    sv = np.stack([np.ones(300), np.logspace(0, -3, 300), np.logspace(-1, -9, 300)], axis=1)
+    ill = U @ (sv[:, :, None] * Vt)
+    rank2 = A[:50].copy()
+    rank2[:, 2] = rank2[:, 0] + rank2[:, 1]
+    robot = DeltaRobot()
+    X = np.array([[0.0, 0.0, -0.3], [0.05, -0.02, -0.28], [0.0, 0.0, -0.4]])
+    q = robot.inverse_kinematics(X)
+    Phi_X, _ = robot.constraint_jacobians(q, X)
+    for M in (A, ill, Phi_X, A[:24].reshape(2, 3, 4, 3, 3)):
+        want = np.linalg.svd(M, compute_uv=False)[..., -1]
+        got = smallest(M)
+        assert got.shape == want.shape
+        np.testing.assert_allclose(got, want, rtol=2e-12, atol=0)
+    # At the centre the three forearms are symmetric: two singular values coincide (a double Gram eigenvalue).
+    centre = np.linalg.svd(Phi_X[0], compute_uv=False)
+    assert centre[1] == pytest.approx(centre[2], rel=1e-12) or centre[0] == pytest.approx(centre[1], rel=1e-12)
+    np.testing.assert_allclose(smallest(rank2), 0.0, atol=1e-12 * np.abs(rank2).max())
+    assert smallest(np.zeros((2, 3, 3))).tolist() == [0.0, 0.0]
+    assert smallest(np.zeros((0, 3, 3))).shape == (0,)
+    with pytest.raises(ValueError, match="square"):
+        smallest(np.zeros((3, 2)))

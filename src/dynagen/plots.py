@@ -6,7 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["figure", "save", "time_series", "states", "tracking"]
+__all__ = ["figure", "save", "time_series", "states", "tracking", "DPI"]
+
+#: Resolution of the PNG files [dots per inch].
+DPI = 110
 
 
 def _share_mathtext_cache() -> None:
@@ -57,6 +60,9 @@ def figure(nrows=1, ncols=1, **kw):
     _share_mathtext_cache()
 
     kw.setdefault("figsize", (4.2 * ncols + 1.5, 2.6 * nrows + 0.8))
+    # Drawn at the dpi it is saved at: a save at another dpi lays every text out again at the new one (a third
+    # of the time of a save, measured: 0.43 s against 0.29 s on a 3-panel figure), for the same pixels.
+    kw.setdefault("dpi", DPI)
     return plt.subplots(nrows, ncols, squeeze=False, **kw)
 
 
@@ -133,7 +139,7 @@ def save(fig, path: Path):
     _thin(fig)
     _layout(fig)
     # Compression level 1: a third of the encoding time of the default 6, for files about 1.3 times larger.
-    fig.savefig(path, dpi=110, metadata={"Software": None}, pil_kwargs={"compress_level": 1})
+    fig.savefig(path, dpi=DPI, metadata={"Software": None}, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     return path
 

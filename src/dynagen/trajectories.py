@@ -68,13 +68,23 @@ class Path:
         return self._fns[order]
 
     def evaluate(self, t, order: int = 2):
-        """Numeric ``(p, p', ..., p^(order))`` on a grid ``t`` (N,), each of shape (N, n)."""
+        """Numeric ``(p, p', ..., p^(order))`` on a grid ``t`` (N,), each of shape (N, n).
+
+        The path's graph is replayed over the whole grid at once in numpy (:class:`_GridProgram`), about ten
+        times faster than CasADi's virtual machine mapped over the grid; a path whose graph uses an
+        operation the replay does not know is evaluated by the mapped function instead.
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        prog_key = ("grid", order)
+        if prog_key not in self._fns:
+            self._fns[prog_key] = _GridProgram.of(self.function(order))
+        if self._fns[prog_key] is not None:
+            return self._fns[prog_key](t)
         # The mapped function of a grid size is kept (a few sizes), as the function of an order is: building it
         # costs as much as evaluating it on a 20,000-point grid.
-        key = (order, t.size)
+        key = ("map", order, t.size)
         if key not in self._fns:
-            mapped = [k for k in self._fns if isinstance(k, tuple)]
+            mapped = [k for k in self._fns if isinstance(k, tuple) and k[0] == "map"]
             for k in mapped[:max(0, len(mapped) - 3)]:
                 del self._fns[k]
             self._fns[key] = self.function(order).map(t.size)
@@ -82,6 +92,92 @@ class Path:
         outs = outs if isinstance(outs, (list, tuple)) else [outs]
         # An (n, N) DM holds its entries column by column, i.e. point by point: read as (N, n) without a transpose.
         return tuple(np.array(o.elements()).reshape(t.size, o.size1()) for o in outs)
+
+
+class _GridProgram:
+    """A scalar CasADi ``SXFunction`` of one scalar input replayed on a whole grid of inputs with numpy.
+
+    An ``SXFunction`` is a list of scalar instructions over a work vector; run with each work entry a numpy
+    array over the grid, the list evaluates every grid point at once. Build it with :meth:`of`, which returns
+    None when the function uses an operation not in :data:`_GRID_OPS` (the caller then uses CasADi itself).
+    The operations follow C's semantics as CasADi's do (``fmin``, ``fmod``, ``sign(0) = 0``); results agree
+    with the virtual machine to rounding (tested operation by operation).
+    """
+
+    def __init__(self, fn, program, sizes, rows):
+        self.name = fn.name()
+        self._program, self._sizes, self._rows, self._n_w = program, sizes, rows, fn.sz_w()
+
+    @classmethod
+    def of(cls, fn: casadi.Function):
+        if not fn.is_a("SXFunction") or fn.n_in() != 1 or fn.nnz_in(0) != 1:
+            return None
+        program = []
+        for k in range(fn.n_instructions()):
+            op = fn.instruction_id(k)
+            if op == casadi.OP_CONST:
+                program.append((op, None, fn.instruction_output(k)[0], float(fn.instruction_constant(k))))
+            elif op == casadi.OP_INPUT:
+                program.append((op, None, fn.instruction_output(k)[0], None))
+            elif op == casadi.OP_OUTPUT:
+                program.append((op, fn.instruction_input(k)[0], tuple(fn.instruction_output(k)), None))
+            elif op in _GRID_OPS:
+                program.append((op, tuple(fn.instruction_input(k)), fn.instruction_output(k)[0], _GRID_OPS[op]))
+            else:
+                return None
+        sizes = [fn.size1_out(i) * fn.size2_out(i) for i in range(fn.n_out())]
+        # Dense position of each structural nonzero (an output's structural zeros stay zero).
+        rows = [np.asarray(fn.sparsity_out(i).find(), dtype=int) for i in range(fn.n_out())]
+        return cls(fn, program, sizes, rows)
+
+    def __call__(self, t):
+        """Outputs on the grid ``t`` (N,), each (N, size)."""
+        outs = [np.zeros((t.size, n)) for n in self._sizes]
+        w = [None] * self._n_w
+        # The grid runs through domains where a branch not taken is undefined (log of a negative in a
+        # masked branch, say): CasADi's virtual machine is silent there too, and the result is the same.
+        with np.errstate(all="ignore"):
+            for op, ins, out, f in self._program:
+                if op == casadi.OP_CONST:
+                    w[out] = f
+                elif op == casadi.OP_INPUT:
+                    w[out] = t
+                elif op == casadi.OP_OUTPUT:
+                    i, nz = out
+                    outs[i][:, self._rows[i][nz]] = w[ins]
+                elif len(ins) == 1:
+                    w[out] = f(w[ins[0]])
+                else:
+                    w[out] = f(w[ins[0]], w[ins[1]])
+        return tuple(outs)
+
+
+def _if_else_zero(c, x):
+    return np.where(np.asarray(c) != 0, x, 0.0)
+
+
+def _as_float(f):
+    return lambda *a: np.asarray(f(*a), dtype=float)
+
+
+#: CasADi's scalar operations and their numpy equivalents (C semantics, as CasADi evaluates them).
+_GRID_OPS = {
+    casadi.OP_ADD: np.add, casadi.OP_SUB: np.subtract, casadi.OP_MUL: np.multiply, casadi.OP_DIV: np.divide,
+    casadi.OP_NEG: np.negative, casadi.OP_INV: np.reciprocal,
+    casadi.OP_SQ: np.square, casadi.OP_SQRT: np.sqrt, casadi.OP_POW: np.power, casadi.OP_CONSTPOW: np.power,
+    casadi.OP_EXP: np.exp, casadi.OP_LOG: np.log, casadi.OP_EXPM1: np.expm1, casadi.OP_LOG1P: np.log1p,
+    casadi.OP_SIN: np.sin, casadi.OP_COS: np.cos, casadi.OP_TAN: np.tan,
+    casadi.OP_ASIN: np.arcsin, casadi.OP_ACOS: np.arccos, casadi.OP_ATAN: np.arctan, casadi.OP_ATAN2: np.arctan2,
+    casadi.OP_SINH: np.sinh, casadi.OP_COSH: np.cosh, casadi.OP_TANH: np.tanh,
+    casadi.OP_ASINH: np.arcsinh, casadi.OP_ACOSH: np.arccosh, casadi.OP_ATANH: np.arctanh,
+    casadi.OP_FABS: np.abs, casadi.OP_SIGN: np.sign, casadi.OP_COPYSIGN: np.copysign,
+    casadi.OP_FMIN: np.fmin, casadi.OP_FMAX: np.fmax, casadi.OP_FMOD: np.fmod, casadi.OP_HYPOT: np.hypot,
+    casadi.OP_FLOOR: np.floor, casadi.OP_CEIL: np.ceil,
+    casadi.OP_LT: _as_float(np.less), casadi.OP_LE: _as_float(np.less_equal), casadi.OP_EQ: _as_float(np.equal),
+    casadi.OP_NE: _as_float(np.not_equal), casadi.OP_NOT: _as_float(np.logical_not),
+    casadi.OP_AND: _as_float(np.logical_and), casadi.OP_OR: _as_float(np.logical_or),
+    casadi.OP_IF_ELSE_ZERO: _if_else_zero,
+}
 
 
 def _center(center):

@@ -305,8 +305,9 @@ def compile_functions(functions, name: str, *, directory: Path | None = None, wi
                       "CasADi's virtual machine",
                       CompilerMissingWarning, stacklevel=2)
         return dict(zip(names, functions))
-    source = _generate_c(functions, name, with_jacobians)
-    so, key = build_library(source, name, names, CFLAGS, cc, directory, verbose)
+    so, key = build_library_for(lambda: _generate_c(functions, name, with_jacobians),
+                                [*(f.serialize() for f in functions), f"with_jacobians={with_jacobians}"],
+                                name, names, CFLAGS, cc, directory, verbose)
     return load_library(so, key, names)
 
 
@@ -377,6 +378,54 @@ def build_library(source: str, name: str, names, flags: tuple, cc: str, director
         tmp_meta = so.with_name(f".{so.stem}.{tag}.json")
         tmp_meta.write_text(json.dumps(meta.__dict__, indent=1, sort_keys=True))
         os.replace(tmp_meta, so.with_suffix(".json"))
+    return so, key
+
+
+@functools.lru_cache(maxsize=None)
+def _generator_hash() -> str:
+    """Hash of the code that writes the C sources: this module, the RODAS4 module and its C driver."""
+    here = Path(__file__).parent
+    h = hashlib.sha256()
+    for rel in ("compiled.py", "rodas.py", "csrc/rodas4.c"):
+        h.update((here / rel).read_bytes())
+    return h.hexdigest()
+
+
+def build_library_for(make_source, inputs, name: str, names, flags: tuple, cc: str, directory=None,
+                      verbose: bool = False):
+    """:func:`build_library` for a source that takes time to write: ``make_source()`` only runs when no library
+    was built before from the same ``inputs``.
+
+    Generating C from a CasADi graph (and the Jacobians and common subexpressions it takes) costs tens of
+    milliseconds per function, every time a process builds it, cached library or not. ``inputs`` are strings
+    that determine the source completely (the serialized functions and every option of their generation);
+    with the code that writes the source, the compiler, its flags and the machine they key an index file that
+    names the library built from them. A miss, or an index whose library is gone, generates the source and
+    goes through :func:`build_library`, which keys the library on the source itself as before.
+
+    Returns
+    -------
+    (Path, str)
+        As :func:`build_library`: the library and the source hash to check it against.
+    """
+    compiler = _compiler_version(cc)
+    fingerprint = hashlib.sha256("\0".join([*inputs, _generator_hash(), name, " ".join(names), compiler,
+                                            " ".join(flags), json.dumps(_machine(), sort_keys=True)])
+                                 .encode()).hexdigest()
+    directory = Path(directory) if directory is not None else cache_dir()
+    index = directory / f"{name}_{fingerprint[:16]}.index"
+    try:
+        data = json.loads(index.read_text())
+        so = directory / data["library"]
+        if data["inputs"] == fingerprint and so.exists() and so.with_suffix(".json").exists():
+            return so, data["source_hash"]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    so, key = build_library(make_source(), name, names, flags, cc, directory, verbose)
+    tmp = index.with_name(f".{index.name}.{os.getpid()}.{threading.get_ident()}")
+    tmp.write_text(json.dumps({"inputs": fingerprint, "library": so.name, "source_hash": key}, indent=1,
+                              sort_keys=True))
+    os.replace(tmp, index)
     return so, key
 
 
@@ -634,10 +683,13 @@ def compile_batch(fn: casadi.Function, name: str | None = None, *, threads: int 
         warnings.warn(f"{cc} cannot build OpenMP code: {name} runs on one thread instead of {threads}",
                       OpenMPMissingWarning, stacklevel=2)
         omp, threads = (), 1
-    source = _generate_c([fn], name, with_jacobians=False) + _BATCH_C.format(
-        fn=fn.name(), n_in=fn.n_in(), n_out=fn.n_out(), sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
-        sz_iw=fn.sz_iw(), sz_w=fn.sz_w())
-    so, key = build_library(source, name, [fn.name(), f"{fn.name()}_batch"], CFLAGS + tuple(omp), cc, directory, verbose)
+    def source():
+        return _generate_c([fn], name, with_jacobians=False) + _BATCH_C.format(
+            fn=fn.name(), n_in=fn.n_in(), n_out=fn.n_out(), sz_arg=fn.sz_arg(), sz_res=fn.sz_res(),
+            sz_iw=fn.sz_iw(), sz_w=fn.sz_w())
+
+    so, key = build_library_for(source, [fn.serialize(), "batch"], name, [fn.name(), f"{fn.name()}_batch"],
+                                CFLAGS + tuple(omp), cc, directory, verbose)
     check_library(so, key, [fn.name(), f"{fn.name()}_batch"])
     return BatchFunction(fn, so, threads, openmp=bool(omp))
 

@@ -451,7 +451,6 @@ def compile_rodas(ode: casadi.Function, name: str, *, outputs: casadi.Function |
                              f"{outputs.name()} takes {[outputs.size_in(i) for i in range(outputs.n_in())]}")
         if outputs.is_a("MXFunction"):
             outputs = outputs.expand()
-    source = _c_source(ode, outputs)
     # OpenMP only serves the loop over the grid of dg_outputs; the integration itself is serial.
     omp = (compiled.openmp_flags(cc) or ()) if outputs is not None else ()
     names = ["dg_integrate", "dg_step_costs"] + (["dg_outputs", "dg_integrate_outputs"] if outputs is not None else [])
@@ -459,7 +458,9 @@ def compile_rodas(ode: casadi.Function, name: str, *, outputs: casadi.Function |
     threads = () if os.name == "nt" else ("-pthread",)
     flags = compiled.CFLAGS + compiled.native_flags(cc) + tuple(omp) + threads
     with _LOCK:
-        so, key = compiled.build_library(source, f"{name}_rodas", names, flags, cc, directory, False)
+        so, key = compiled.build_library_for(lambda: _c_source(ode, outputs),
+                                             [ode.serialize(), "" if outputs is None else outputs.serialize()],
+                                             f"{name}_rodas", names, flags, cc, directory, False)
     compiled.check_library(so, key, names)
     ny = 0 if outputs is None else sum(outputs.numel_out(i) for i in range(outputs.n_out()))
     return RodasIntegrator(so, ode.size1_in(1), ode.size1_in(2), ny, openmp=bool(omp))

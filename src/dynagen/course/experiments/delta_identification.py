@@ -323,7 +323,7 @@ ADAPTIVE_KNOBS = DESIGN_KNOBS + (
     Knob("lam", 400.0, "1/s", "Lambda (slides: 400)", positive=True),
     Knob("tau_R", 2.0, "s", "decay time the designed R gives every estimation direction", positive=True),
     Knob("duration", 20.0, "s", "simulated time", positive=True),
-    Knob("backend", "rodas", "", "backend of the main run (the comparison runs use casadi)", choices=BACKENDS),
+    Knob("backend", "rodas", "", "backend of the runs (RODAS4 is the fastest at their tolerance)", choices=BACKENDS),
 )
 
 
@@ -408,20 +408,20 @@ def adaptive_excited(outdir: Path, settings) -> ExperimentResult:
     t0 = time.perf_counter()
     main = _adaptive_track(robot, law, t, backend)
     main_time = time.perf_counter() - t0
-    print(f"  ... {main_time:.2f} s ({main.wall_time * 1e3:.1f} ms integrating); comparison runs (casadi) ...",
+    print(f"  ... {main_time:.2f} s ({main.wall_time * 1e3:.1f} ms integrating); comparison runs ({backend}) ...",
           flush=True)
     t0 = time.perf_counter()
     runs = [("designed trajectory, designed R", main, "-"),
             ("designed trajectory, R = 30 I", _adaptive_track(robot, AdaptiveBackstepping(ref, kd=kd, lam=lam, R=30.0),
-                                                              t, "casadi"), "--")]
+                                                              t, backend), "--")]
     for key, _, path in _slides_paths():
         S_path, pref = _path_information(robot, path, tf)
         runs.append((f"{key}, R = 30 I", _adaptive_track(robot, AdaptiveBackstepping(pref, kd=kd, lam=lam, R=30.0),
-                                                         t, "casadi"), ":"))
+                                                         t, backend), ":"))
         if key == "figure-eight":
             R8 = adaptation_weight(S_path, tf, kd, tau_R)
             runs.append((f"{key}, R from its own Sigma over {tf:g} s",
-                         _adaptive_track(robot, AdaptiveBackstepping(pref, kd=kd, lam=lam, R=R8), t, "casadi"), "-."))
+                         _adaptive_track(robot, AdaptiveBackstepping(pref, kd=kd, lam=lam, R=R8), t, backend), "-."))
     comparison_time = time.perf_counter() - t0
     m = {"tau_R_s": float(tau_R), "duration_s": float(tf), "main_run_time_s": main_time,
          "main_integration_time_s": float(main.wall_time), "comparison_runs_time_s": comparison_time,
@@ -488,7 +488,8 @@ def adaptive_excited(outdir: Path, settings) -> ExperimentResult:
             f"limits (peak {m['designed_trajectory_Rdesigned_peak_torque_Nm']:.2f} N m; the figure-eight starts "
             f"moving and its start-up asks {m['figure_eight_Rown_peak_torque_Nm']:.3g} N m), and its period is "
             f"{traj.period:g} s instead of {SLIDES_PERIOD:.1f} s, so that an R designed from one period holds on "
-            f"every later one. The comparison runs use the casadi backend (no C build for each law). The trajectory "
+            f"every later one. Every run uses the {backend} backend (each law's compiled library is cached). The "
+            f"trajectory "
             f"is in {files[0]} and {files[1]}.")
     res = ExperimentResult(name, "Delta robot, adaptive backstepping on the designed exciting trajectory", m, figs,
                            text, headline=["max_final_rel_error", "designed_trajectory_Rdesigned_within_1pct_from_s",
@@ -533,7 +534,8 @@ def _rig_data(robot, ref, t, counts, noise, rng, cutoff):
     """Simulate the rig (true plant, computed torque on a 20 % heavy model) and measure it: quantised angles,
     noisy torques, filtered derivatives. Returns the measured signals and the truth."""
     wrong = robot.with_params(**{n: RIG_MODEL_ERROR * robot.param(n) for n in ("m_n", "m_B", "m_c", "m_A", "I_A")})
-    res = track(robot, ComputedTorque(ref, model=wrong), t, backend="casadi", coordinates="error", rtol=1e-9,
+    # Compiled CVODES: at this tolerance the fastest (0.1 s a run against 0.2 s on RODAS4, 0.25 s on the VM).
+    res = track(robot, ComputedTorque(ref, model=wrong), t, backend="compiled", coordinates="error", rtol=1e-9,
                 atol=1e-11)
     q, dq, tau = res.x[:, :3], res.x[:, 3:], res.u
     ddq = robot.numpy.forward_dynamics(res.x, tau, robot.params)[:, 3:]
@@ -693,7 +695,7 @@ def identification(outdir: Path, settings) -> ExperimentResult:
     if dfit is not None:
         v3 = dfit.directions[:, -1] / np.abs(dfit.directions[:, -1]).max()
     text = (f"A test rig's data, simulated: the true plant (the robot's parameters, Table 1 unless set otherwise) "
-            f"tracks each trajectory under computed torque "
+            f"tracks each trajectory under computed torque (compiled CVODES, rtol 1e-9) "
             f"(K_P = 500, K_D = 100) whose model has every mass and I_A {100 * (RIG_MODEL_ERROR - 1):.0f} % high (the "
             f"parameters are what is being identified; the regression never uses the controller's model), "
             f"{t_end:g} s at 1 kHz, of which the middle {span:g} s ({settings['periods']} periods of the designed "

@@ -166,6 +166,34 @@ class JointLimitError(ValueError):
         self.box = box
 
 
+#: Above this ratio of the extreme eigenvalues of A^T A, :func:`_smallest_singular_value` takes the SVD.
+_GRAM_RATIO = 1e4
+
+
+def _smallest_singular_value(A) -> np.ndarray:
+    """Smallest singular value of each square matrix in ``A`` (..., n, n), to about 1e-12 relative or better.
+
+    The square root of the smallest eigenvalue of the Gram matrix ``A^T A``, which numpy computes several times
+    faster than the singular values of a batch of small matrices. Its error relative to ``sigma_min`` is about
+    machine epsilon times ``cond(A)^2``, so matrices whose Gram eigenvalues are more than ``1e4`` apart (``cond``
+    above 100) get the SVD itself: the result is within about 2e-12 of the SVD's everywhere (tested).
+    """
+    A = np.asarray(A, dtype=float)
+    if A.ndim < 2 or A.shape[-1] != A.shape[-2]:
+        raise ValueError(f"need square matrices (..., n, n), got shape {A.shape}")
+    if A.size == 0:
+        return np.zeros(A.shape[:-1][:-1])
+    gram = np.swapaxes(A, -1, -2) @ A
+    lam = np.linalg.eigvalsh(gram)
+    lo, hi = lam[..., 0], lam[..., -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        exact = ~(lo * _GRAM_RATIO > hi)
+    out = np.sqrt(np.maximum(lo, 0.0))
+    if exact.any():
+        out[exact] = np.linalg.svd(A[exact], compute_uv=False)[..., -1]
+    return out
+
+
 def _joint_box(joint_range) -> np.ndarray:
     """A joint box as a read-only array of shape (3, 2), row i = (lo, hi) of joint i + 1 [rad].
 
@@ -461,7 +489,7 @@ class DeltaRobot(Model):
         if X is None:
             X = self.forward_kinematics(q)
         Phi_X, Phi_q = self.constraint_jacobians(q, X)
-        s_X = np.linalg.svd(Phi_X, compute_uv=False)[..., -1] / (2 * self.param("l_B"))
+        s_X = _smallest_singular_value(Phi_X) / (2 * self.param("l_B"))
         s_q = np.abs(np.diagonal(Phi_q, axis1=-2, axis2=-1)).min(axis=-1) / (2 * self.param("l_A") * self.param("l_B"))
         return s_X, s_q
 
@@ -602,7 +630,7 @@ class DeltaRobot(Model):
         X = self.numpy.forward_kinematics(q, self.params)
         Phi_X, Phi_q = self.constraint_jacobians(q, X)
         diag = np.diagonal(Phi_q, axis1=-2, axis2=-1) / (2 * self.param("l_A") * self.param("l_B"))
-        s_X = np.linalg.svd(Phi_X, compute_uv=False)[..., -1] / (2 * self.param("l_B"))
+        s_X = _smallest_singular_value(Phi_X) / (2 * self.param("l_B"))
         # Elbow-out (the inverse kinematics' branch) is Phi_q,ii < 0 for every chain.
         good = (diag <= -tol).all(axis=-1) & (s_X >= tol)
         return WorkingVolume(AlphaShape(X[good], alpha), X[good], q[good], box, float(alpha), tol, int(samples))
