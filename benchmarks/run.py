@@ -494,7 +494,9 @@ def bench_make():
         t0 = time.perf_counter()
         subprocess.run(DYNAGEN + ["run", "--all", "--out", tmp], check=True, capture_output=True, env=env)
         first = time.perf_counter() - t0
+        probe = speed_probe()
         t_run = wall(DYNAGEN + ["run", "--all", "--out", tmp], repeat=2, env=env)
+        probe = (probe + speed_probe()) / 2
         out = subprocess.run(DYNAGEN + ["run", "--all", "--out", tmp], check=True, capture_output=True, text=True,
                              env=env).stdout
         split = _make_split(tmp)
@@ -507,7 +509,8 @@ def bench_make():
     total = t_run + t_derive
     verdict = "met" if total <= 15.0 else f"**missed by {total - 15.0:.1f} s**"
     return [("`make` on a warm cache: no-op derive + `dynagen run --all` (every experiment, the report)", total, 15.0,
-             f"{verdict}; the experiments run on {_default_jobs()} worker processes (`--jobs`, default the usable cores) "
+             f"{verdict} (speed probe beside it {probe:.2f} s against {QUIET_PROBE_S:.2f} s quiet); "
+             f"the experiments run on {_default_jobs()} worker processes (`--jobs`, default the usable cores) "
              f"and their own times add up to {sum(s for s, _ in per):.1f} s, the largest {top}. "
              f"Of one run in one process (`--jobs 1`, {split['total']:.1f} s): {split['simulate']:.1f} s in `simulate` (graphs, code generation, "
              f"integration, outputs), {split['plots']:.1f} s saving the PNG figures (`plots.save`: layout and "
@@ -516,6 +519,30 @@ def bench_make():
             ("no-op `dynagen derive` of every script", t_derive, None, ""),
             ("the first `dynagen run --all` in this process's cache state", first, None,
              "builds the compiled libraries it does not find in the cache")]
+
+
+def speed_probe() -> float:
+    """Seconds of a fixed pure-Python loop (10^7 additions), median of 3: how fast the machine runs right now.
+
+    The machines here change speed by up to 2x within an hour with none of our load (neighbours on the host);
+    the probe, taken beside a timing, tells which speed a figure was taken at.
+    """
+    def loop():
+        s = 0
+        for i in range(10_000_000):
+            s += i
+        return s
+
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        loop()
+        times.append(time.perf_counter() - t0)
+    return sorted(times)[1]
+
+
+#: The probe on this machine when it is quiet (its fastest seen).
+QUIET_PROBE_S = 0.87
 
 
 def machine():
@@ -531,11 +558,12 @@ def main(argv=None):
     ap.add_argument("--output", type=Path, default=ROOT / "BENCHMARKS.md")
     ap.add_argument("--only", help="run the sections whose title contains this text")
     args = ap.parse_args(argv)
+    probe_start = speed_probe()
     lines = ["# Benchmarks", "",
              "Written by `make bench` (`benchmarks/run.py`). Each figure is the **median** over repeats "
              "(`timeit.repeat`, 5–7 repeats, each long enough to last ≥ 50 ms; subprocess rows: 3–5 runs), "
              "all taken in one run on one machine, so the ratios between rows are the meaningful part.", "",
-             f"Machine: {machine()}.", ""]
+             f"Machine: {machine()}.", "", "<!-- speed -->", ""]
     for title, fn in SECTIONS:
         if args.only and args.only not in title:
             continue
@@ -547,6 +575,11 @@ def main(argv=None):
             lines.append(f"| {what} | {fmt_time(t)} | {fmt_time(target)} | {met} | {note} |")
             print(f"  {what}: {fmt_time(t)} {note}", flush=True)
         lines.append("")
+    probe_end = speed_probe()
+    lines[lines.index("<!-- speed -->")] = (
+        f"Machine speed: a pure-Python loop of 10⁷ additions took {probe_start:.2f} s before the run and "
+        f"{probe_end:.2f} s after it ({QUIET_PROBE_S:.2f} s when this machine is quiet); every figure here was "
+        "taken at a speed in between, and the `make` row gives the probe taken beside it.")
     args.output.write_text("\n".join(lines) + "\n")
     print(f"wrote {args.output}")
 

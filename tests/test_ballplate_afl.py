@@ -510,3 +510,17 @@ def test_runtime_imports_without_sympy_or_jinja2():
             "heavy = sorted(m for m in ('sympy', 'jinja2') if m in sys.modules)\n"
             "assert not heavy, heavy\n")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_error_gain_table_is_the_dc_gain_for_real_poles_and_its_cache_is_per_gain():
+    """For real, distinct closed-loop poles every impulse response keeps one sign, so the L1 gain from psi_4
+    (the chain's input) to the position is the DC gain 1 / k_1; a second call gives the same table, a caller
+    writing into the table does not change the next one, and other gains give another table."""
+    k = np.array([24.0, 50.0, 35.0, 10.0])  # (s + 1)(s + 2)(s + 3)(s + 4) = s^4 + 10 s^3 + 35 s^2 + 50 s + 24
+    G = B.error_gain_table(k)
+    assert G[0, 3] == pytest.approx(1 / 24, rel=1e-6) and G[1, 7] == pytest.approx(1 / 24, rel=1e-6)
+    G[:] = 0.0
+    again = B.error_gain_table(k)
+    assert again[0, 3] == pytest.approx(1 / 24, rel=1e-6)
+    np.testing.assert_allclose(again[0, :4], np.array([50.0, 35.0, 10.0, 1.0]) / 24, rtol=1e-6)
+    assert not np.allclose(B.error_gain_table(2 * k), again)

@@ -78,3 +78,29 @@ def test_typeset_math_shared_between_figures_changes_no_pixel(tmp_path):
         runs[mode] = out
     assert runs["on"][:3] == runs["off"][:3]
     assert runs["on"][3] == "True" and runs["off"][3] == "False"
+
+
+def test_figures_drawn_at_the_dpi_they_are_saved_at_have_the_pixels_of_the_default_dpi(tmp_path):
+    """plots.figure makes its figures at plots.DPI, so the save draws once at that dpi; the PNG is the one of a
+    figure made at matplotlib's default dpi and saved at plots.DPI (what the figures were before)."""
+    import hashlib
+
+    import matplotlib
+
+    t = np.linspace(0, 20, 2001)
+    digests = []
+    for dpi in (plots.DPI, matplotlib.rcParamsDefault["figure.dpi"]):
+        fig, axes = plots.figure(2, 1, sharex=True, dpi=dpi)
+        assert fig.dpi == dpi
+        axes[0, 0].plot(t, np.sin(t), label="$q_1 - q_{d,1}$")
+        axes[1, 0].semilogy(t, np.abs(np.sin(t)) * 1e-6 + 1e-12, label="$|X - X_d|$")
+        for ax in axes[:, 0]:
+            ax.legend(fontsize=7)
+        axes[0, 0].set_title("a title", fontsize=9)
+        digests.append(hashlib.sha256(plots.save(fig, tmp_path / f"f{dpi}.png").read_bytes()).hexdigest())
+    import matplotlib.pyplot as plt
+
+    fig, _ = plots.figure()
+    assert fig.dpi == plots.DPI
+    plt.close(fig)
+    assert digests[0] == digests[1]

@@ -527,3 +527,30 @@ def test_bulk_tetrahedron_geometry_matches_scipy_and_closed_forms():
     # The corner tetrahedron's circumsphere is centred at (1/2, 1/2, 1/2): radius sqrt(3)/2, volume 1/6.
     np.testing.assert_allclose([radius[0], volume[0]], [np.sqrt(3) / 2, 1 / 6], rtol=1e-14)
     assert radius[1] == np.inf and volume[1] == 0
+
+
+@pytest.mark.parametrize("cloud", ["ball", "cube", "slab"])
+def test_convex_hull_screens_change_no_answer(cloud, monkeypatch):
+    """The polytope screens of ConvexHullVolume._inside against the full facet test, point by point: random
+    points, the hull's own vertices and facet centroids, and points a hair (1e-12 of the size) either side of
+    the boundary."""
+    rng = np.random.default_rng(3)
+    if cloud == "ball":
+        pts = rng.normal(size=(3000, 3))
+        pts /= np.linalg.norm(pts, axis=1, keepdims=True)
+        pts *= rng.uniform(0.2, 1.0, (3000, 1)) ** (1 / 3)
+    elif cloud == "cube":
+        pts = rng.uniform(-1.0, 1.0, (3000, 3))
+    else:
+        pts = rng.uniform(-1.0, 1.0, (3000, 3)) * [1.0, 1.0, 1e-3]
+    hull = ConvexHullVolume(pts)
+    tri = hull.points[hull.boundary_triangles]
+    on = np.concatenate([hull.points[hull.hull.vertices], tri.mean(axis=1)])
+    c = hull._centre
+    queries = np.concatenate([rng.uniform(pts.min(0) * 1.1, pts.max(0) * 1.1, (20000, 3)),
+                              on, c + (on - c) * (1 + 1e-12), c + (on - c) * (1 - 1e-12)])
+    screened = hull._inside(queries)
+    assert hull._polytopes is not None  # the screens were used
+    monkeypatch.setattr(ConvexHullVolume, "SCREEN_ABOVE", 10 ** 12)
+    np.testing.assert_array_equal(screened, hull._inside(queries))
+    assert 0 < screened.mean() < 1

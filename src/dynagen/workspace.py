@@ -705,22 +705,60 @@ class ConvexHullVolume(_TriangulatedVolume):
         # radius 0 then screens nothing, which is still exact.
         self._r_in = max(0.0, float(-(hull.equations[:, :3] @ self._centre + hull.equations[:, 3]).max()))
         self._r_out = float(np.linalg.norm(used - self._centre, axis=1).max())
+        self._polytopes = None
+
+    #: Above this many points between the two balls, :meth:`_inside` screens them with two polytopes first.
+    SCREEN_ABOVE = 2000
+
+    def _screens(self):
+        """Two exact screens, built on first use: a subset of the hull's facets, one nearest each of 256
+        directions (a point outside one of them is outside the hull), and the hull of the vertices extreme in
+        those directions, which lies inside the hull (a point inside it by more than rounding is inside)."""
+        if self._polytopes is None:
+            eq = self.hull.equations
+            k = np.arange(256) + 0.5
+            polar, azim = np.arccos(1 - 2 * k / 256), np.pi * (1 + 5 ** 0.5) * k
+            dirs = np.stack([np.cos(azim) * np.sin(polar), np.sin(azim) * np.sin(polar), np.cos(polar)], axis=1)
+            outer = eq[np.unique(np.argmax(eq[:, :3] @ dirs.T, axis=0))]
+            used = self.points[self.hull.vertices]
+            try:
+                inner = ConvexHull(used[np.unique(np.argmax(used @ dirs.T, axis=0))]).equations
+            except QhullError:  # the extreme vertices are flat: no inner screen, which is still exact
+                inner = np.zeros((0, 4))
+            self._polytopes = (outer, inner)
+        return self._polytopes
+
+    @staticmethod
+    def _max_offset(pts, eq):
+        """``max_f (n_f . x + b_f)`` per point, in chunks that bound the (m, F) product to about 32 MB."""
+        out = np.empty(len(pts))
+        chunk = max(1, 4_000_000 // max(len(eq), 1))
+        for s in range(0, len(pts), chunk):
+            out[s:s + chunk] = (pts[s:s + chunk] @ eq[:, :3].T + eq[:, 3]).max(axis=1)
+        return out
 
     def _inside(self, pts: np.ndarray) -> np.ndarray:
         # Qhull's equations have unit outward normals, so "n.x + b <= 0 for every
         # facet" is exactly "inside".  Testing 10^6 points against thousands of
-        # facets is slow, so two exact screens settle most points first: the
-        # ball about the vertex mean that touches the nearest facet plane lies
-        # inside, and the ball through the farthest vertex encloses the hull.
+        # facets is slow, so exact screens settle most points first: the ball
+        # about the vertex mean that touches the nearest facet plane lies
+        # inside, the ball through the farthest vertex encloses the hull, and
+        # between them (for many points) the two polytopes of _screens.
         eq = self.hull.equations
         r2 = np.einsum("ij,ij->i", pts - self._centre, pts - self._centre)
         out = r2 <= self._r_in ** 2
         shell = np.flatnonzero((r2 > self._r_in ** 2) & (r2 <= self._r_out ** 2))
-        # Chunks bound the (m, F) product's memory to about 32 MB.
-        chunk = max(1, 4_000_000 // len(eq))
-        for s in range(0, shell.size, chunk):
-            idx = shell[s:s + chunk]
-            out[idx] = (pts[idx] @ eq[:, :3].T + eq[:, 3]).max(axis=1) <= 0
+        if shell.size > self.SCREEN_ABOVE:
+            outer, inner = self._screens()
+            # Outside one facet of the hull is outside it: the same arithmetic as the full test below.
+            shell = shell[self._max_offset(pts[shell], outer) <= 0]
+            if len(inner):
+                # The inner polytope's facets are not the hull's: inside by more than rounding (a billionth
+                # of the hull's size) is inside the hull; the rest goes to the full test.
+                sure = self._max_offset(pts[shell], inner) <= -1e-9 * self._r_out
+                out[shell[sure]] = True
+                shell = shell[~sure]
+        out[shell] = self._max_offset(pts[shell], eq) <= 0
         return out
 
     def __repr__(self) -> str:

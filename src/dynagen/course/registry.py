@@ -35,15 +35,22 @@ MODULES = (
     "dynagen.course.experiments.ballplate_afl",
 )
 
-#: Modules the experiments import only when they run (plotting, filtering, the workspace's geometry): about
-#: 1.4 s of imports that :func:`preload` lets worker processes share instead of each paying them.
+#: Modules the experiments import only when they run (plotting, filtering, the workspace's geometry, the
+#: compiled backends, the generated CasADi modules): about 1.5 s of imports, and of compiling their sources
+#: where no bytecode is cached, that :func:`preload` lets worker processes share instead of each paying them.
 LAZY_IMPORTS = (
     "matplotlib.pyplot",
+    "matplotlib.backends.backend_agg",
     "mpl_toolkits.mplot3d",
     "scipy.signal",
     "scipy.stats",
     "scipy.linalg",
     "dynagen.workspace",
+    "dynagen.backends.compiled",
+    "dynagen.backends.rodas",
+    "dynagen.generated.delta_casadi",
+    "dynagen.generated.ballplate_casadi",
+    "dynagen.generated.ballplate_afl_casadi",
 )
 
 
@@ -339,6 +346,9 @@ def preload() -> None:
     matplotlib.use("Agg")
     for mod in LAZY_IMPORTS:
         importlib.import_module(mod)
+    from PIL import Image
+
+    Image.init()  # the image plugins, which the first PNG save would import
 
 
 def sweep_names() -> list:

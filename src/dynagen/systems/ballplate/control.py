@@ -45,6 +45,7 @@ Defaults and why
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 
@@ -543,9 +544,16 @@ def error_gain_table(K=None, horizon: float | None = None, samples: int = 20001)
     -------
     ndarray, shape (2, 8) [m per (unit of psi_k) s]
     """
+    K = gain_matrix(DEFAULT_GAINS if K is None else K)
+    # Every tracking run bounds its error with the same gains: the table is kept per (K, horizon, samples).
+    return _error_gain_table(K.tobytes(), K.shape, None if horizon is None else float(horizon), int(samples)).copy()
+
+
+@functools.lru_cache(maxsize=32)
+def _error_gain_table(K_bytes, K_shape, horizon, samples):
     from scipy.linalg import expm
 
-    K = gain_matrix(DEFAULT_GAINS if K is None else K)
+    K = np.frombuffer(K_bytes, dtype=float).reshape(K_shape)
     A1, B1 = chain_matrices()
     Acl = np.kron(np.eye(2), A1) - np.kron(np.eye(2), B1) @ K
     slow = -np.max(np.linalg.eigvals(Acl).real)
