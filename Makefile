@@ -10,9 +10,9 @@ OUT    := out
 export PYTHONHASHSEED := 0
 
 .DEFAULT_GOAL := all
-.PHONY: all venv derive check-derive experiments report test bench clean distclean
+.PHONY: all venv derive derive-scripts check-derive experiments report test bench clean distclean
 
-all: derive experiments
+all: experiments
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,17 +26,20 @@ venv: $(STAMP)
 DERIVATIONS := derivations derivations/examples
 DERIVE      := $(BIN)/dynagen derive $(DERIVATIONS) --out generated --regenerate "make derive"
 
-# The errata collect the derivations' findings (and the experiments' last recorded ones) into generated/errata.md.
-derive: $(STAMP)
+derive-scripts: $(STAMP)
 	$(DERIVE)
+
+# The errata collect the derivations' findings (and the experiments' last recorded ones) into generated/errata.md.
+derive: derive-scripts
 	$(BIN)/dynagen errata --generated generated
 
 check-derive: $(STAMP)
 	$(DERIVE) --check
 	$(BIN)/dynagen errata --generated generated --check
 
-# --errata records the experiments' findings in generated/ and rewrites the errata (course settings only).
-experiments: derive
+# --errata records the experiments' findings in generated/ and rewrites the errata (course settings only), so the
+# errata are written once, after the experiments, rather than also before them.
+experiments: derive-scripts
 	$(BIN)/dynagen run --all --out $(OUT) --errata generated
 
 report: $(STAMP)

@@ -270,10 +270,6 @@ def _run_experiments(reg, names, changes, settings, folders, jobs: int, duration
     # fork where there is one: a worker starts in milliseconds with the registry already imported. No
     # thread has been started yet in this process (the runs start theirs inside the workers).
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-    if method == "fork":
-        from .course.registry import preload
-
-        preload()
     durations = durations or {}
     order = sorted(batches, key=lambda b: (-sum(durations.get(name, math.inf) for name, _, _ in b), -len(b)))
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context(method)) as pool:

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Callable
 
 __all__ = ["Experiment", "ExperimentResult", "Knob", "Settings", "SettingsError", "experiment", "sweep", "registry",
-           "sweep_names", "sweep_spec", "preload", "MODULES", "BACKENDS", "LAZY_IMPORTS"]
+           "sweep_names", "sweep_spec", "MODULES", "BACKENDS"]
 
 #: The simulation backends an experiment's ``backend`` knob may name (see :func:`dynagen.simulate.simulate`).
 BACKENDS = ("casadi", "compiled", "rodas")
@@ -33,24 +33,6 @@ MODULES = (
     "dynagen.course.experiments.delta_identification",
     "dynagen.course.experiments.ballplate",
     "dynagen.course.experiments.ballplate_afl",
-)
-
-#: Modules the experiments import only when they run (plotting, filtering, the workspace's geometry, the
-#: compiled backends, the generated CasADi modules): about 1.5 s of imports, and of compiling their sources
-#: where no bytecode is cached, that :func:`preload` lets worker processes share instead of each paying them.
-LAZY_IMPORTS = (
-    "matplotlib.pyplot",
-    "matplotlib.backends.backend_agg",
-    "mpl_toolkits.mplot3d",
-    "scipy.signal",
-    "scipy.stats",
-    "scipy.linalg",
-    "dynagen.workspace",
-    "dynagen.backends.compiled",
-    "dynagen.backends.rodas",
-    "dynagen.generated.delta_casadi",
-    "dynagen.generated.ballplate_casadi",
-    "dynagen.generated.ballplate_afl_casadi",
 )
 
 
@@ -334,21 +316,6 @@ def registry() -> dict:
     for mod in MODULES:
         importlib.import_module(mod)
     return dict(_EXPERIMENTS)
-
-
-def preload() -> None:
-    """Import :data:`LAZY_IMPORTS` now (with matplotlib on its non-interactive Agg backend, as the plots use it).
-
-    Called before ``dynagen run`` forks its workers, so that they start with these imported.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    for mod in LAZY_IMPORTS:
-        importlib.import_module(mod)
-    from PIL import Image
-
-    Image.init()  # the image plugins, which the first PNG save would import
 
 
 def sweep_names() -> list:
