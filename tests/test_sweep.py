@@ -68,8 +68,8 @@ def test_sweep_options_are_resolved_once_and_refused_when_unknown():
     from dynagen.sweep import DEFAULT_OPTIONS
 
     res = run_sweep(SPEC, 2, seed=1, chunk=2, progress=False)
-    # The ball and plate's law has no reference state: RODAS4 in plant coordinates.
-    assert res.options == {**DEFAULT_OPTIONS, "coordinates": "plant"}
+    # The ball and plate's law has no reference state: RODAS4 in plant coordinates; its spec skips the inputs.
+    assert res.options == {**DEFAULT_OPTIONS, "inputs": False, "coordinates": "plant"}
     # The mapped-CVODES route (the engine before RODAS4 batches) gives the same metric to its tolerance.
     old = run_sweep(SPEC, 2, seed=1, chunk=2, progress=False, options={"backend": "casadi", "rtol": 1e-8,
                                                                        "atol": 1e-10})
@@ -117,3 +117,26 @@ def test_sweep_tolerances_keep_each_metric_close_to_a_tight_run(name):
     if name.startswith("delta"):
         assert opts["coordinates"] == "error" and len(opts["atol"]) == plant.nx + ctrl.nz
         assert np.abs(fast.x[..., :3] - tight.x[..., :3]).max() < 1e-7
+
+
+@pytest.mark.parametrize("name", ["delta-adaptive-figure8", "ballplate-afl-circle"])
+def test_runs_without_the_inputs_have_the_states_of_runs_with_them(name):
+    """inputs=False (the course sweeps' option) adds the reference back on the grid in numpy instead of in the
+    library's output function: the same states to rounding, no u, and the same metric."""
+    from dynagen.simulate import simulate_batch
+    from dynagen.sweep import _options
+
+    spec = sweep_spec(name)
+    plant, ctrl, t = loop = spec.build()
+    opts = _options(spec, loop, None)
+    assert opts["inputs"] is False
+    x0, P = spec.sample(np.random.default_rng(5), 3, plant)
+    kw = {**opts, "atol": np.array(opts["atol"]) if np.ndim(opts["atol"]) else opts["atol"]}
+    without = simulate_batch(plant, x0, t, ctrl, params=P, **kw)
+    with_u = simulate_batch(plant, x0, t, ctrl, params=P, **{**kw, "inputs": True})
+    assert without.u is None and with_u.u.shape == (3, t.size, plant.nu)
+    assert without.ok.all() and with_u.ok.all()
+    scale = np.abs(with_u.x).max(axis=(0, 1))
+    np.testing.assert_allclose(without.x, with_u.x, rtol=0, atol=1e-13 * max(1.0, scale.max()))
+    np.testing.assert_array_equal(without.z, with_u.z)
+    np.testing.assert_allclose(spec.metric(without, plant, ctrl), spec.metric(with_u, plant, ctrl), rtol=1e-9)

@@ -915,7 +915,7 @@ def batch_integrator(plant: Plant, ctrl: Controller, t, *, rtol=1e-8, atol=1e-10
 def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e-8, atol=1e-10,
                    max_state=1e6, threads: int = 2, compiled=False, chunk: int | None = None,
                    progress=None, backend: str | None = None, coordinates: str = "plant",
-                   max_num_steps: int = 1_000_000) -> BatchResult:
+                   max_num_steps: int = 1_000_000, inputs: bool = True) -> BatchResult:
     """Integrate many initial states and/or plant parameter draws of one closed loop.
 
     Parameters
@@ -949,6 +949,11 @@ def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e
         As in :func:`simulate`; ``"error"`` needs ``backend="rodas"``.
     max_num_steps : int
         Step limit per run (CVODES: per output interval).
+    inputs : bool
+        With ``backend="rodas"``, also compute the controller's input along every run (``BatchResult.u``).
+        False leaves ``u`` None and adds the reference back to the error coordinates on the grid once for
+        all runs, instead of evaluating the library's output function along each run (about 13 % of a run
+        of the Delta's adaptive law): for a metric of the state alone. The CVODES backends give no ``u``.
 
     Returns
     -------
@@ -995,7 +1000,7 @@ def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e
         integ, x_ref = rodas_integrator(plant, ctrl, coordinates)
         if integ is not None:
             return _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, threads, chunk,
-                                progress, max_num_steps)
+                                progress, max_num_steps, bool(inputs))
         backend = "compiled"  # compile_rodas has warned that there is no C compiler
     s0 = np.hstack([x0, np.tile(ctrl.initial_state(), (B, 1))])
     F = batch_integrator(plant, ctrl, t, rtol=rtol, atol=atol, compiled=backend == "compiled", max_state=max_state,
@@ -1030,7 +1035,7 @@ def simulate_batch(plant: Plant, x0, t, controller=None, *, params=None, rtol=1e
 
 
 def _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, threads, chunk, progress,
-                 max_num_steps):
+                 max_num_steps, inputs=True):
     """The runs of :func:`simulate_batch` on the compiled RODAS4 integrator, ``chunk`` at a time."""
     B, nx = x0.shape
     s0 = np.hstack([x0, np.tile(ctrl.initial_state(), (B, 1))])
@@ -1039,14 +1044,23 @@ def _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, thr
     ns, nu = nx + ctrl.nz, integ.ny - nx
     x = np.full((B, t.size, nx), np.nan)
     z = np.full((B, t.size, ns - nx), np.nan)
-    u = np.full((B, t.size, nu), np.nan)
+    u = np.full((B, t.size, nu), np.nan) if inputs else None
     ok = np.zeros(B, dtype=bool)
     t0 = time.perf_counter()
+    # Without the inputs the plant state is the integrated error plus the reference, the same on every run.
+    x_grid = None if inputs or not x_ref.sparsity_out(0).nnz() else np.asarray(x_ref.map(t.size)(t.reshape(1, -1))).T
     for start in range(0, B, chunk):
         stop = min(B, start + chunk)
-        traj, y, ok_k, _ = integ.integrate_batch(s0[start:stop], P[start:stop], t, threads=threads, outputs=True,
-                                                 rtol=rtol, atol=atol, max_steps=max_num_steps, max_state=max_state)
-        x[start:stop], u[start:stop], z[start:stop] = y[..., :nx], y[..., nx:], traj[..., nx:]
+        if inputs:
+            traj, y, ok_k, _ = integ.integrate_batch(s0[start:stop], P[start:stop], t, threads=threads, outputs=True,
+                                                     rtol=rtol, atol=atol, max_steps=max_num_steps,
+                                                     max_state=max_state)
+            x[start:stop], u[start:stop] = y[..., :nx], y[..., nx:]
+        else:
+            traj, ok_k, _ = integ.integrate_batch(s0[start:stop], P[start:stop], t, threads=threads, rtol=rtol,
+                                                  atol=atol, max_steps=max_num_steps, max_state=max_state)
+            x[start:stop] = traj[..., :nx] if x_grid is None else traj[..., :nx] + x_grid
+        z[start:stop] = traj[..., nx:]
         ok[start:stop] = ok_k
         if progress is not None:
             progress(stop, B)
@@ -1056,5 +1070,7 @@ def _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, thr
     if z.shape[2]:
         bad |= ~(np.abs(z).max(axis=(1, 2)) <= max_state)
     ok &= ~bad
-    x[~ok], z[~ok], u[~ok] = np.nan, np.nan, np.nan
+    x[~ok], z[~ok] = np.nan, np.nan
+    if u is not None:
+        u[~ok] = np.nan
     return BatchResult(t, x, z, np.array(P), ok, wall, u, "rodas")

@@ -76,7 +76,8 @@ class SweepSpec:
         process (needed by the Dask engine).
     options : dict, optional
         Integrator options of :func:`dynagen.simulate.simulate_batch` (``backend``, ``rtol``, ``atol``,
-        ``coordinates``, ``max_state``) over :data:`DEFAULT_OPTIONS`.
+        ``coordinates``, ``max_state``, ``max_num_steps``, ``inputs``: False when the metric needs no
+        ``BatchResult.u``) over :data:`DEFAULT_OPTIONS`.
     """
 
     name: str
@@ -125,7 +126,7 @@ def spec_from_locator(locator) -> SweepSpec:
     return spec
 
 
-_OPTION_NAMES = ("backend", "rtol", "atol", "coordinates", "max_state", "max_num_steps")
+_OPTION_NAMES = ("backend", "rtol", "atol", "coordinates", "max_state", "max_num_steps", "inputs")
 
 
 def _options(spec: SweepSpec, loop, options) -> dict:
@@ -199,7 +200,7 @@ def run_sweep(spec: SweepSpec, samples: int, *, seed: int = 0, engine: str = "lo
         thread (the workers are the parallelism).
     options : dict, optional
         Integrator options over the spec's and :data:`DEFAULT_OPTIONS` (``backend``, ``rtol``, ``atol``,
-        ``coordinates``, ``max_state``, ``max_num_steps``); resolved once here, so every chunk, local or
+        ``coordinates``, ``max_state``, ``max_num_steps``, ``inputs``); resolved once here, so every chunk, local or
         remote, runs with the same ones.
     """
     if not isinstance(spec, SweepSpec):

@@ -314,7 +314,9 @@ def _circle_sweep_parts():
         err = np.linalg.norm(batch.x[:, :, 0:2] - target[None], axis=2)
         return err[:, batch.t >= batch.t[-1] - 2.0].max(axis=1)
 
-    return {"build": build, "sample": sample, "metric": metric, "success": lambda v: v < 0.005}
+    # The metric reads the ball's position alone: the runs skip the plate torques along the grid.
+    return {"build": build, "sample": sample, "metric": metric, "success": lambda v: v < 0.005,
+            "options": {"inputs": False}}
 
 
 sweep("ballplate-afl-circle", "max_error_last_2s_m", _circle_sweep_parts.__doc__)(_circle_sweep_parts)

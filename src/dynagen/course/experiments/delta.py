@@ -878,10 +878,11 @@ def _delta_sweep(make_controller, make_path, t_final: float, threshold: float, a
         return np.sqrt(np.mean(err[:, keep] ** 2, axis=1))
 
     # The integrator's options (RODAS4 in error coordinates): atol per state, q [rad], then q' [rad/s] and the
-    # law's own states (pi_hat) 100 times looser. atol on q sits below the tracking error it resolves.
+    # law's own states (pi_hat) 100 times looser. atol on q sits below the tracking error it resolves. The
+    # metric reads the joint angles alone, so the runs skip the torques along the grid (inputs=False).
     nz = make_controller(ref).nz
     return {"build": build, "sample": sample, "metric": metric, "success": lambda v: v < threshold,
-            "options": {"rtol": rtol, "atol": [atol_q] * 3 + [100 * atol_q] * (3 + nz)}}
+            "options": {"rtol": rtol, "atol": [atol_q] * 3 + [100 * atol_q] * (3 + nz), "inputs": False}}
 
 
 # The tolerances of each sweep keep every run's metric within 1e-4 (relative) and q within 1e-7 rad of a
