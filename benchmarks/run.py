@@ -527,16 +527,12 @@ def speed_probe() -> float:
     The machines here change speed by up to 2x within an hour with none of our load (neighbours on the host);
     the probe, taken beside a timing, tells which speed a figure was taken at.
     """
-    def loop():
-        s = 0
-        for i in range(10_000_000):
-            s += i
-        return s
-
+    # At module level (names looked up in a dict), as `python3 -c` runs it: the form its quiet figure was taken in.
+    code = compile("s = 0\nfor i in range(10_000_000):\n    s += i\n", "<speed probe>", "exec")
     times = []
     for _ in range(3):
         t0 = time.perf_counter()
-        loop()
+        exec(code, {})
         times.append(time.perf_counter() - t0)
     return sorted(times)[1]
 
