@@ -60,8 +60,9 @@ def figure(nrows=1, ncols=1, **kw):
     _share_mathtext_cache()
 
     kw.setdefault("figsize", (4.2 * ncols + 1.5, 2.6 * nrows + 0.8))
-    # Drawn at the dpi it is saved at: a save at another dpi lays every text out again at the new one (a third
-    # of the time of a save, measured: 0.43 s against 0.29 s on a 3-panel figure), for the same pixels.
+    # Drawn at the dpi it is saved at: a save at another dpi lays every text out again at the new one, for the
+    # same pixels (tested). Measured: 0.43 s against 0.29 s on a 3-panel figure with mathtext legends, about
+    # 15 % of the CPU time of saving the course's figures.
     kw.setdefault("dpi", DPI)
     return plt.subplots(nrows, ncols, squeeze=False, **kw)
 
