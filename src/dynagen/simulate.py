@@ -314,7 +314,8 @@ def _check_states(t, x, max_state, labels=(), z=None):
     # One reduction over the whole array decides the common case (NaN propagates through max, inf is past
     # any limit); the row-by-row search runs only for a trajectory that fails.
     parts = [a for a in (x, z) if a is not None and a.size]
-    if all(np.abs(a).max() <= max_state for a in parts):
+    # max and min without the temporary of abs (NaN fails both comparisons, as it fails the row search).
+    if all(a.max() <= max_state and a.min() >= -max_state for a in parts):
         return
     bad = np.zeros(t.size, dtype=bool)
     for a in parts:
@@ -540,7 +541,10 @@ def _initial(plant, ctrl, x0, t, x_ref):
     """The integrator's initial state ``s0`` in the chosen coordinates."""
     s0 = np.concatenate([x0, ctrl.initial_state()])
     if x_ref.sparsity_out(0).nnz():
-        s0[:plant.nx] -= np.asarray(x_ref(t[0])).ravel()
+        # x_r(t0) is a property of the fixed law and the start time: kept on the controller (a call through
+        # CasADi's virtual machine costs about a percent of the headline run).
+        t0 = float(t[0])
+        s0[:plant.nx] -= _cached(ctrl, "x_ref_at", (x_ref, t0), lambda: np.asarray(x_ref(t0)).ravel(), size=8)
     return s0
 
 
