@@ -480,12 +480,20 @@ def _loop_expressions(plant: Plant, ctrl: Controller, coordinates: str):
     return tt, casadi.vertcat(xs, z), p, ode, casadi.Function("x_ref", [tt], [xr]), (x, u)
 
 
+def _reference_on_grid(x_ref: casadi.Function, t):
+    """``x_r`` at every time of ``t``, shape (N, nx); None in plant coordinates (``x_r`` structurally zero)."""
+    if x_ref.sparsity_out(0).nnz() == 0:
+        return None
+    return np.asarray(x_ref.map(t.size)(t.reshape(1, -1))).T
+
+
 def _to_plant(ctrl_ref: casadi.Function, t, traj, nx):
     """Add the reference state back on the grid (a no-op in plant coordinates)."""
-    if ctrl_ref.sparsity_out(0).nnz() == 0:
+    xr = _reference_on_grid(ctrl_ref, t)
+    if xr is None:
         return traj
     traj = traj.copy()
-    traj[:, :nx] += np.asarray(ctrl_ref.map(t.size)(t.reshape(1, -1))).T
+    traj[:, :nx] += xr
     return traj
 
 
@@ -538,13 +546,14 @@ def _need_controller(ctrl, backend):
 
 
 def _initial(plant, ctrl, x0, t, x_ref):
-    """The integrator's initial state ``s0`` in the chosen coordinates."""
-    s0 = np.concatenate([x0, ctrl.initial_state()])
+    """The integrator's initial state ``s0`` in the chosen coordinates, for one ``x0`` (nx,) or a batch (B, nx)."""
+    z0 = np.asarray(ctrl.initial_state(), dtype=float)
+    s0 = np.concatenate([x0, np.broadcast_to(z0, np.shape(x0)[:-1] + z0.shape)], axis=-1)
     if x_ref.sparsity_out(0).nnz():
         # x_r(t0) is a property of the fixed law and the start time: kept on the controller (a call through
         # CasADi's virtual machine costs about a percent of the headline run).
         t0 = float(t[0])
-        s0[:plant.nx] -= _cached(ctrl, "x_ref_at", (x_ref, t0), lambda: np.asarray(x_ref(t0)).ravel(), size=8)
+        s0[..., :plant.nx] -= _cached(ctrl, "x_ref_at", (x_ref, t0), lambda: np.asarray(x_ref(t0)).ravel(), size=8)
     return s0
 
 
@@ -1042,9 +1051,7 @@ def _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, thr
                  max_num_steps, inputs=True):
     """The runs of :func:`simulate_batch` on the compiled RODAS4 integrator, ``chunk`` at a time."""
     B, nx = x0.shape
-    s0 = np.hstack([x0, np.tile(ctrl.initial_state(), (B, 1))])
-    if x_ref.sparsity_out(0).nnz():
-        s0[:, :nx] -= np.asarray(x_ref(t[0])).ravel()
+    s0 = _initial(plant, ctrl, x0, t, x_ref)
     ns, nu = nx + ctrl.nz, integ.ny - nx
     x = np.full((B, t.size, nx), np.nan)
     z = np.full((B, t.size, ns - nx), np.nan)
@@ -1052,7 +1059,7 @@ def _batch_rodas(plant, ctrl, integ, x_ref, x0, P, t, rtol, atol, max_state, thr
     ok = np.zeros(B, dtype=bool)
     t0 = time.perf_counter()
     # Without the inputs the plant state is the integrated error plus the reference, the same on every run.
-    x_grid = None if inputs or not x_ref.sparsity_out(0).nnz() else np.asarray(x_ref.map(t.size)(t.reshape(1, -1))).T
+    x_grid = None if inputs else _reference_on_grid(x_ref, t)
     for start in range(0, B, chunk):
         stop = min(B, start + chunk)
         if inputs:

@@ -888,7 +888,7 @@ def _delta_sweep(make_controller, make_path, t_final: float, threshold: float, a
 # The tolerances of each sweep keep every run's metric within 1e-4 (relative) and q within 1e-7 rad of a
 # tight run (tests/test_sweep.py checks each). The adaptive laws track to about 1e-6 m: rtol 1e-4 with atol
 # 1e-8 rad on q does it (BENCHMARKS.md: 2e-5 and 2e-8 on 8 runs of 20 s) at a third of the cost of rtol
-# 1e-6 (4.5 s against 14.3 s for 1,000 runs of 20 s of the figure-eight). Computed torque and backstepping on
+# 1e-6 (3.8 s against 13.9 s for 1,000 runs of 20 s of the figure-eight). Computed torque and backstepping on
 # the circle track to 1e-7 m, where those tolerances miss the metric by 9e-4 and even rtol 1e-6 with atol
 # 1e-8 by 1.3e-4: they integrate at rtol 1e-6 with atol 1e-10 rad on q.
 
