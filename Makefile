@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # Every script in these folders with a build() is derived; an up-to-date one is not even imported.
-DERIVATIONS := derivations derivations/examples
+DERIVATIONS := derivations derivations/examples derivations/arms
 DERIVE      := $(BIN)/dynagen derive $(DERIVATIONS) --out generated --regenerate "make derive"
 
 derive-scripts: $(STAMP)
@@ -46,7 +46,7 @@ report: $(STAMP)
 	$(BIN)/dynagen report --out $(OUT)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2
 
 bench: derive
 	$(BIN)/python benchmarks/run.py --output BENCHMARKS.md

@@ -317,10 +317,10 @@ def bench_closed_loops():
                  f"computed by a helper thread while the integration runs; the rest is the state check and the "
                  f"call's own validation"))
     # The same loop with the outputs after the integration, on one thread (what the call costs on one core).
-    from dynagen.simulate import _initial
+    from dynagen.backends.loop import initial_state
 
     integ_c, x_ref = rodas_integrator(plant, workload, "error")
-    s0 = _initial(plant, workload, x0_eight, t, x_ref)
+    s0 = initial_state(plant, workload, x0_eight, t, x_ref)
     serial = per_call(lambda: integ_c.integrate_outputs(s0, plant.params, t, threads=1, rtol=1e-3,
                                                         atol=head_kw["atol"]), repeat=11)
     traj_c, _ = integ_c.integrate(s0, plant.params, t, rtol=1e-3, atol=head_kw["atol"])
@@ -413,7 +413,7 @@ def bench_ballplate_loops():
 
 @section("Delta robot: Monte Carlo on every core")
 def bench_delta_sweep():
-    from dynagen.course.experiments.delta import _delta_sweep
+    from dynagen.course.experiments.delta import delta_sweep
     from dynagen.course.slides import slide_figure_eight
     from dynagen.simulate import simulate_batch
     from dynagen.sweep import SweepSpec, run_sweep
@@ -421,7 +421,7 @@ def bench_delta_sweep():
 
     # The course's adaptive figure-eight sweep (plant masses within +-20 %, joints offset up to 0.01 rad)
     # over 20 s, on the output grid of the course's sweeps (10 ms).
-    parts = _delta_sweep(AdaptiveBackstepping, slide_figure_eight, 20.0, 1e-3)
+    parts = delta_sweep(AdaptiveBackstepping, slide_figure_eight, 20.0, 1e-3)
     spec = SweepSpec("delta-adaptive-figure8-20s", parts["build"], parts["sample"], parts["metric"],
                      "rms_error_after_1s_m", parts["success"])
     # The sweep's own tolerances (rtol 1e-4, atol q 1e-8 rad, q' 1e-6 rad/s, pi_hat 1e-6): its metric (the
@@ -450,10 +450,13 @@ def bench_delta_sweep():
 def _make_split(out) -> dict:
     """Seconds of one in-process ``dynagen run --all`` spent in ``simulate`` and in ``plots.save``."""
     import contextlib
+    import importlib
     import io
 
     from dynagen import plots
-    from dynagen import simulate as sim
+
+    # The module, whose global track() calls: `dynagen.simulate` is the front door's function of that name.
+    sim = importlib.import_module("dynagen.simulate")
     from dynagen.cli import main as cli
 
     spent = {"simulate": 0.0, "plots": 0.0}
@@ -485,7 +488,7 @@ def _make_split(out) -> dict:
 @section("The course: `make`")
 def bench_make():
     """``make`` is ``make derive`` (a no-op here) and ``dynagen run --all`` (every experiment, the report)."""
-    from dynagen.cli import _default_jobs
+    from dynagen.cli import default_jobs
 
     env = dict(os.environ, PYTHONHASHSEED="0")
     with tempfile.TemporaryDirectory() as tmp:
@@ -500,7 +503,8 @@ def bench_make():
         out = subprocess.run(DYNAGEN + ["run", "--all", "--out", tmp], check=True, capture_output=True, text=True,
                              env=env).stdout
         split = _make_split(tmp)
-    t_derive = wall([PY, "-m", "dynagen.cli", "derive", "derivations", "derivations/examples", "--out", "generated",
+    t_derive = wall([PY, "-m", "dynagen.cli", "derive", "derivations", "derivations/examples", "derivations/arms",
+                     "--out", "generated",
                      "--root", str(ROOT)], repeat=3, env=env)
     import re
 
@@ -510,7 +514,7 @@ def bench_make():
     verdict = "met" if total <= 15.0 else f"**missed by {total - 15.0:.1f} s**"
     return [("`make` on a warm cache: no-op derive + `dynagen run --all` (every experiment, the report)", total, 15.0,
              f"{verdict} (speed probe beside it {probe:.2f} s against {QUIET_PROBE_S:.2f} s quiet); "
-             f"the experiments run on {_default_jobs()} worker processes (`--jobs`, default the usable cores) "
+             f"the experiments run on {default_jobs()} worker processes (`--jobs`, default the usable cores) "
              f"and their own times add up to {sum(s for s, _ in per):.1f} s, the largest {top}. "
              f"Of one run in one process (`--jobs 1`, {split['total']:.1f} s): {split['simulate']:.1f} s in `simulate` (graphs, code generation, "
              f"integration, outputs), {split['plots']:.1f} s saving the PNG figures (`plots.save`: layout and "
@@ -547,6 +551,12 @@ def machine():
 
     return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; Python {platform.python_version()}, "
             f"numpy {np.__version__}, scipy {scipy.__version__}, casadi {casadi.__version__}")
+
+
+# The robot arms' sections (benchmarks/arms.py), after the course's.
+from arms import register as _register_arms  # noqa: E402
+
+_register_arms(section, per_call)
 
 
 def main(argv=None):

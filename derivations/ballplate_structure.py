@@ -897,7 +897,7 @@ def d_model_f13():
 
 
 #: The README example: the same analysis on a textbook system with the toolkit calls only
-#: (tests/test_ballplate_structure.py runs it as written).
+#: (tests/systems/test_ballplate_structure.py runs it as written).
 README_SNIPPET = '''
 import sympy as sp
 from dynagen.symbolic.accessibility import accessibility_distribution

@@ -1,17 +1,13 @@
-"""Shared fixtures: the repository root on sys.path (for ``derivations``), seeded generators."""
+"""Shared fixtures: the repository root, the derivation scripts loaded by path, seeded generators."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-for p in (ROOT, ROOT / "derivations"):
-    if str(p) not in sys.path:
-        sys.path.insert(0, str(p))
+from _repo import ROOT
 
 
 @pytest.fixture

@@ -32,18 +32,30 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _load_urdf(path):
+    # The authoring API (and sympy) only when a URDF is derived, not to check that it is up to date.
+    from .authoring import urdf_system
+
+    return urdf_system(path)
+
+
+#: Descriptions `dynagen derive` takes besides scripts: file suffix -> loader.
+DESCRIPTION_LOADERS = {".urdf": _load_urdf}
+
+
 def _cmd_derive(args) -> int:
     # Only the manifest check runs for an up-to-date script: neither sympy nor the script is imported.
     from .codegen.emit import DeriveError, derive_scripts
 
     try:
         results = derive_scripts(args.paths, args.out, force=args.force, check=args.check,
-                                 regenerate=args.regenerate, root=args.root)
+                                 regenerate=args.regenerate, root=args.root, loaders=DESCRIPTION_LOADERS)
     except DeriveError as exc:
         print(f"dynagen derive: {exc}", file=sys.stderr)
         return 2
     if not results:
-        print(f"dynagen derive: no derivation script (a .py file with build()) in {args.paths}", file=sys.stderr)
+        print(f"dynagen derive: no derivation script (a .py file with build()) or URDF in {args.paths}",
+              file=sys.stderr)
         return 2
     return 1 if args.check and any(r.status == "stale" for r in results) else 0
 
@@ -145,7 +157,7 @@ def _cmd_run(args) -> int:
         print("dynagen run: --errata records the course's findings: only with --all and no changed settings",
               file=sys.stderr)
         return 2
-    args.jobs = args.jobs or _default_jobs()
+    args.jobs = args.jobs or default_jobs()
     out = Path(args.out)
     # A run at other settings goes where it cannot be taken for the course's results.
     folders = {name: out if settings[name].is_default else out / "custom" / f"{name}--{settings[name].slug()}"
@@ -267,7 +279,7 @@ def _run_experiments(reg, names, changes, settings, folders, jobs: int, duration
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # fork where there is one: a worker starts in milliseconds with the registry already imported. No
+    # fork where there is one: a worker starts with the registry already imported, not importing it again. No
     # thread has been started yet in this process (the runs start theirs inside the workers).
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     durations = durations or {}
@@ -278,7 +290,15 @@ def _run_experiments(reg, names, changes, settings, folders, jobs: int, duration
             yield from fut.result()
 
 
-def _default_jobs() -> int:
+def default_jobs() -> int:
+    """How many worker processes ``dynagen run`` starts without ``--jobs``: the cores this process may use.
+
+    Returns
+    -------
+    int
+        The size of the CPU affinity set (where the platform has one, so a container's or ``taskset``'s
+        limit counts), else the machine's core count; at least 1.
+    """
     import os
 
     try:
@@ -327,6 +347,10 @@ def _cmd_report(args) -> int:
 
 
 def main(argv=None) -> int:
+    from .backends.registry import backend
+    from .course.registry import backend_choices
+
+    choices = backend_choices()
     ap = argparse.ArgumentParser(prog="dynagen", description="dynagen: derive systems, run experiments, report")
     sub = ap.add_subparsers(dest="cmd", required=True)
     der = sub.add_parser("derive", help="derive scripts (or folders of them) into generated modules and reports")
@@ -348,7 +372,9 @@ def main(argv=None) -> int:
     run.add_argument("--all", action="store_true", help="run every experiment, then write the report")
     run.add_argument("--set", action="append", metavar="NAME=VALUE",
                      help="change a knob or a model parameter (repeatable; see dynagen show NAME)")
-    run.add_argument("--backend", default=None, help="simulation backend (same as --set backend=B)")
+    run.add_argument("--backend", default=None, choices=choices,
+                     help="simulation backend (same as --set backend=B): " + "; ".join(
+                         f"{name}: {backend(name).summary}" for name in choices))
     run.add_argument("--duration", default=None, help="simulated time [s] (same as --set duration=T)")
     run.add_argument("--out", default="out", help="output folder (default: out)")
     run.add_argument("--jobs", type=_positive_int, default=None,

@@ -34,10 +34,11 @@ import inspect
 import casadi
 import numpy as np
 
+from .errors import DynagenError
 __all__ = ["Controller", "SettingsFixedError", "ZeroInput", "FunctionController"]
 
 
-class SettingsFixedError(AttributeError):
+class SettingsFixedError(DynagenError, AttributeError):
     """An attribute of a built :class:`Controller` was assigned or deleted; ``replace`` builds a changed one."""
 
 
@@ -145,7 +146,9 @@ class Controller:
 
         Examples
         --------
-        >>> stiffer = ctrl.replace(kp=2 * ctrl.settings["kp"])          # doctest: +SKIP
+        >>> zero = ZeroInput(4, 2)
+        >>> zero.replace(nu=1).nu, zero.nu
+        (1, 2)
         """
         settings = self.settings
         params = inspect.signature(type(self).__init__).parameters

@@ -16,6 +16,8 @@ from __future__ import annotations
 import re
 from dataclasses import asdict, dataclass
 
+from .errors import DynagenError
+
 __all__ = ["TAGS", "BASES", "Finding", "FindingError", "check_findings", "errata_markdown", "errata_latex"]
 
 #: What kind of finding a row is, and what the tag means.
@@ -40,7 +42,7 @@ BASES = {
 _ID = re.compile(r"^[a-z][a-z0-9]*(\.[a-z0-9][a-z0-9-]*)+$")
 
 
-class FindingError(ValueError):
+class FindingError(DynagenError, ValueError):
     """A finding without a valid id, tag or basis, or two findings with one id."""
 
 

@@ -35,7 +35,7 @@ Excitation design: :func:`design_excitation`
     ``lo I <= Sigma_s / T <= hi I`` (every principal minor of ``Sigma_s / T - lo I`` and of
     ``hi I - Sigma_s / T`` non-negative, which is exactly positive semi-definiteness) and the objective
     ``log hi - log lo``: smooth, and at the optimum ``hi / lo`` is the condition number. The derivatives IPOPT
-    needs are assembled from per-sample derivatives (see :func:`design_excitation`), 3 to 4 times cheaper than
+    needs are assembled from per-sample derivatives (see :func:`design_excitation`), far cheaper than
     differentiating the whole sampled problem.
 
 Least squares and measured data: :func:`least_squares`, :func:`filtered_derivatives`
@@ -59,6 +59,7 @@ from pathlib import Path as _FilePath
 import casadi
 import numpy as np
 
+from .errors import DynagenError
 from .trajectories import Path
 
 __all__ = [
@@ -450,7 +451,7 @@ class PointConstraint:
         return self.lower + self.tighten, self.upper - self.tighten
 
 
-class ConstraintViolation(ValueError):
+class ConstraintViolation(DynagenError, ValueError):
     """A trajectory violates a constraint; names it, where and by how much.
 
     Attributes
@@ -471,7 +472,7 @@ class ConstraintViolation(ValueError):
         self.value, self.bound, self.excess = value, bound, excess
 
 
-class DesignError(ValueError):
+class DesignError(DynagenError, ValueError):
     """The excitation design is impossible or failed: names the constraint or the solver's status."""
 
 

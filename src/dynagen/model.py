@@ -187,7 +187,26 @@ class Model:
     def with_params(self, params=None, **overrides) -> "Model":
         """A copy (of the same class, with the same settings) with parameters changed by name.
 
-        ``params`` replaces the whole vector first, if given.
+        ``params`` replaces the whole vector first, if given. The new vector is validated once, through the
+        generated ``check_params``; this model is left as it is. :meth:`dynagen.simulate.Plant.with_params`
+        changes a plant's parameters through this.
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter and the range it must lie in, or the vector's expected length.
+        KeyError
+            For a name the model does not have, naming those it has.
+
+        Examples
+        --------
+        >>> m = Model("ballplate")
+        >>> m.with_params(m=0.02).param("m"), m.param("m")
+        (0.02, 0.0109)
+        >>> m.with_params(l_p=0.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: parameter l_p must be > 0 [m], got 0.0
         """
         new = copy.copy(self)
         new.params = self._validated(self.params if params is None else params, overrides)
@@ -256,7 +275,11 @@ class Model:
         return self._casadi
 
     def plant(self, dynamics: str = "forward_dynamics"):
-        """The :class:`~dynagen.simulate.Plant` ``x' = dynamics(x, u, params)`` with this model's parameters."""
+        """The :class:`~dynagen.simulate.Plant` ``x' = dynamics(x, u, params)`` that holds this model.
+
+        The plant reads its parameters from this model (``plant.params is model.params``), so the two
+        never disagree; ``plant.with_params(...)`` gives the plant of ``model.with_params(...)``.
+        """
         from .simulate import Plant
 
         return Plant.from_model(self, dynamics)

@@ -16,8 +16,8 @@ def _share_mathtext_cache() -> None:
     """Let every figure reuse the typeset math of the others.
 
     matplotlib caches typeset math (``$10^{-6}$`` tick labels, ``$q_1 - q_{d,1}$`` legends) per renderer,
-    that is per figure, so each figure typesets its labels again: about 30 % of saving a figure with log
-    axes (measured: 0.49 s against 0.34 s). The typeset result depends only on the output type, the text,
+    that is per figure, so each figure typesets its labels again, a large share of saving a figure with log
+    axes. The typeset result depends only on the output type, the text,
     the dpi, the font and the rendering flags, all in this cache's key; where matplotlib's private method
     is not what this expects, nothing is changed (the figures are the same either way, only slower).
     """
@@ -61,8 +61,7 @@ def figure(nrows=1, ncols=1, **kw):
 
     kw.setdefault("figsize", (4.2 * ncols + 1.5, 2.6 * nrows + 0.8))
     # Drawn at the dpi it is saved at: a save at another dpi lays every text out again at the new one, for the
-    # same pixels (tested). Measured: 0.43 s against 0.29 s on a 3-panel figure with mathtext legends, about
-    # 15 % of the CPU time of saving the course's figures.
+    # same pixels (tested), and that layout is a sizeable share of saving a figure with mathtext legends.
     kw.setdefault("dpi", DPI)
     return plt.subplots(nrows, ncols, squeeze=False, **kw)
 
@@ -112,8 +111,8 @@ def _layout(fig) -> None:
     """Margins and gaps fixed in inches: room for tick labels and an axis label on the left and below, a
     title above, and between the panels of a grid.
 
-    ``tight_layout`` measures every text on the figure first and so doubles the time of a save (measured on a
-    4-panel figure: 0.50 s against 0.24 s); these figures share one style, so fixed room serves them.
+    ``tight_layout`` measures every text on the figure first, which makes a save far slower; these figures
+    share one style, so fixed room serves them.
     """
     axes = [ax for ax in fig.axes if hasattr(ax, "get_subplotspec") and ax.get_subplotspec() is not None]
     if not axes:

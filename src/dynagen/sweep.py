@@ -37,6 +37,7 @@ from typing import Callable
 
 import numpy as np
 
+from .backends.registry import backend as backend_entry
 from .simulate import simulate_batch
 
 __all__ = ["SweepSpec", "SweepResult", "run_sweep", "run_chunk", "spec_from_locator", "write_sweep_report",
@@ -140,7 +141,8 @@ def _options(spec: SweepSpec, loop, options) -> dict:
         import casadi
 
         ctrl = loop[1]
-        has_reference = opts["backend"] == "rodas" and ctrl.reference_state(casadi.SX.sym("t")) is not None
+        has_reference = (backend_entry(opts["backend"]).error_coordinates_in_batches
+                         and ctrl.reference_state(casadi.SX.sym("t")) is not None)
         opts["coordinates"] = "error" if has_reference else "plant"
     if np.ndim(opts["atol"]):
         opts["atol"] = np.asarray(opts["atol"], dtype=float).tolist()

@@ -70,8 +70,8 @@ class Path:
     def evaluate(self, t, order: int = 2):
         """Numeric ``(p, p', ..., p^(order))`` on a grid ``t`` (N,), each of shape (N, n).
 
-        The path's graph is replayed over the whole grid at once in numpy (:class:`_GridProgram`), about ten
-        times faster than CasADi's virtual machine mapped over the grid; a path whose graph uses an
+        The path's graph is replayed over the whole grid at once in numpy (:class:`_GridProgram`), much faster
+        than CasADi's virtual machine mapped over the grid; a path whose graph uses an
         operation the replay does not know is evaluated by the mapped function instead.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))

@@ -40,6 +40,8 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
+from .errors import DynagenError
+
 __all__ = [
     "AlphaShape",
     "ConvexHullVolume",
@@ -50,7 +52,7 @@ __all__ = [
 ]
 
 
-class WorkspaceError(ValueError):
+class WorkspaceError(DynagenError, ValueError):
     """A path leaves the working volume, or comes too close to its boundary or to a singularity."""
 
 
@@ -124,9 +126,9 @@ def _tetra_geometry(points: np.ndarray, simplices: np.ndarray) -> tuple[np.ndarr
     ``Delaunay.transform`` (``out[s, :3] = T^-1``, ``out[s, 3] = v3``; all
     NaN when the reciprocal 1-norm condition number is below ``1000 * eps``,
     which ``find_simplex`` treats as degenerate).  scipy builds it with three
-    LAPACK calls per tetrahedron; with OpenBLAS's threads on a busy 2-core
-    machine that took anywhere from 0.1 s to 23 s for the same 60 000
-    tetrahedra (measured), against a steady few hundredths of a second here.
+    LAPACK calls per tetrahedron; with OpenBLAS's threads on a busy machine
+    its time for the same tetrahedra varied by orders of magnitude from run
+    to run, where the vectorised computation here takes a steady time.
     The condition number is computed exactly rather than estimated as
     ``dgecon`` does, which can only matter for tetrahedra at the threshold.
 
@@ -208,8 +210,8 @@ def _cell_order(points: np.ndarray, lo: np.ndarray, hi: np.ndarray, cells: int) 
 
     ``Delaunay.find_simplex`` walks from the simplex it found for the previous
     point, so feeding it spatially sorted points turns each walk into a few
-    steps; on random order it walks across the whole triangulation each time
-    (about 30x slower on 10^6 points, measured).
+    steps; on random order it walks across the whole triangulation each time,
+    which dominates on large clouds.
     """
     span = np.where(hi > lo, hi - lo, 1.0)
     g = ((points - lo) / span * cells).astype(np.int64)
@@ -251,13 +253,13 @@ class _TriangulatedVolume:
     # triangles) over path, random and near-surface queries:
     # - candidate counts tried in turn; after the last the answer keeps its
     #   guaranteed bound rather than growing towards every triangle (deep
-    #   points, where many triangles are nearly equidistant, would cost ~10x);
+    #   points, where many triangles are nearly equidistant, would cost far more);
     _DIST_K = (16, 64)
     # - sample covering radius as a multiple of the median triangle's
     #   centroid-to-vertex radius: finer sampling certifies no more points
     #   but makes the KD-tree slower for deep points;
     _EPS_FACTOR = 1.0
-    # - KD-tree leaf size: 64 was 2-3x faster than scipy's 16 for deep points;
+    # - KD-tree leaf size: 64 was faster than scipy's 16 for deep points;
     _LEAFSIZE = 64
     # - point-chunk size so the (m, k, 3) candidate arrays stay near 50 MB;
     _DIST_BUDGET = 2_000_000
@@ -510,9 +512,9 @@ class AlphaShape(_TriangulatedVolume):
         cloud's largest extent; default ``1e-7`` (75 nm on a 0.75 m
         workspace), ``0`` turns it off.  Clouds mapped from the faces of a
         joint box lie on exact spheres, and exactly cospherical points are
-        Qhull's degenerate case: the Delta robot's 93 000 points took 30-37 s
-        to triangulate as given and 3.4 s perturbed (measured; ``1e-9`` gave
-        6 s).  The perturbation is four or more orders of magnitude below any
+        Qhull's degenerate case: the Delta robot's cloud triangulates many
+        times slower as given than perturbed (``1e-9`` helps less).  The
+        perturbation is four or more orders of magnitude below any
         useful sample spacing.
 
     Attributes

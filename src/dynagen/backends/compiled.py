@@ -40,6 +40,8 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+from ..errors import DynagenError, DynagenWarning
+
 __all__ = [
     "CompilerMissingWarning",
     "CompilerError",
@@ -70,23 +72,23 @@ __all__ = [
 CFLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fvisibility=hidden", "-DGCC_HASCLASSVISIBILITY")
 
 
-class CompilerMissingWarning(UserWarning):
+class CompilerMissingWarning(DynagenWarning, UserWarning):
     """No C compiler: the plain CasADi (virtual machine) functions are used instead."""
 
 
-class CompilerError(RuntimeError):
+class CompilerError(DynagenError, RuntimeError):
     """The C compiler asked for (``$CC`` or ``cc=``) does not exist, or a compilation failed."""
 
 
-class OpenMPMissingWarning(UserWarning):
+class OpenMPMissingWarning(DynagenWarning, UserWarning):
     """The C compiler cannot build OpenMP code: a batch runs on one thread."""
 
 
-class StaleLibraryError(RuntimeError):
+class StaleLibraryError(DynagenError, RuntimeError):
     """A compiled library does not match the functions it is supposed to implement."""
 
 
-class ForeignLibraryError(RuntimeError):
+class ForeignLibraryError(DynagenError, RuntimeError):
     """A compiled library was built for another machine or platform."""
 
 
@@ -508,6 +510,9 @@ class BufferedFunction:
                     b[:] = a
                 trig()
                 return out
+        # The trigger writes into CasADi's buffer object, which it does not own: a call kept after its
+        # BufferedFunction (``BufferedFunction(fn).call``) must keep the buffer alive, or it writes freed memory.
+        call.buffer = (self._buf, self.inputs, self.outputs)
         return call
 
     def __call__(self, *args):
@@ -664,9 +669,15 @@ def compile_batch(fn: casadi.Function, name: str | None = None, *, threads: int 
 
     Examples
     --------
-    >>> import dynagen.generated.delta_casadi as dc, dynagen.generated.delta_numpy as dn
-    >>> fd = compile_batch(dc.forward_dynamics, threads=2)          # doctest: +SKIP
-    >>> xdot = fd(x, tau, dn.DEFAULT_PARAMS)   # x (B, 6), tau (B, 3) -> xdot (B, 6)  # doctest: +SKIP
+    One thread here: the example runs inside a test process that may fork later (see the Notes).
+
+    >>> import numpy as np
+    >>> import dynagen.generated.ballplate_casadi as bc, dynagen.generated.ballplate_numpy as bn
+    >>> fd = compile_batch(bc.forward_dynamics, threads=1)
+    >>> x, tau = np.full((4, 8), 0.01), np.zeros((4, 2))
+    >>> xdot = fd(x, tau, bn.DEFAULT_PARAMS)  # x (B, 8), tau (B, 2) -> xdot (B, 8)
+    >>> xdot.shape, bool(np.allclose(xdot, bn.forward_dynamics(x, tau, bn.DEFAULT_PARAMS), rtol=1e-12, atol=0))
+    ((4, 8), True)
     """
     threads = default_threads() if threads is None else int(threads)
     if threads < 1:

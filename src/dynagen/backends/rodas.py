@@ -17,13 +17,13 @@ far beyond the output spacing (a stiff component slaved to a slow forcing),
 bound them with ``hmax``. The call releases
 the GIL, so :meth:`RodasIntegrator.integrate_batch` runs runs on all cores.
 
-Why a dedicated integrator: through CasADi's CVODES interface each step of the
-Delta's adaptive loop costs about 6 µs, while the compiled right-hand side
-costs 0.5 µs; here a step is five plain C calls of ``f``, one of the Jacobian
-(which returns ``f`` too) and a 9 x 9 LU (:meth:`RodasIntegrator.step_costs`
-times each part in C). The library is built for the CPU at hand
-(:data:`dynagen.backends.compiled.NATIVE_FLAGS`: its vector units and fused
-multiply-adds make the Jacobian about a third cheaper), and may carry an output
+Why a dedicated integrator: through CasADi's CVODES interface a step of the
+Delta's adaptive loop costs many times its compiled right-hand side (the
+figures are in BENCHMARKS.md); here a step is five plain C calls of ``f``, one
+of the Jacobian (which returns ``f`` too) and a 9 x 9 LU
+(:meth:`RodasIntegrator.step_costs` times each part in C). The library is built
+for the CPU at hand (:data:`dynagen.backends.compiled.NATIVE_FLAGS`: its vector
+units and fused multiply-adds make the Jacobian cheaper), and may carry an output
 function, what a run reports at each grid point besides its state
 (:meth:`RodasIntegrator.outputs`), evaluated over the grid in the same C call
 as the integration by a helper thread (:meth:`RodasIntegrator.integrate_outputs`).
@@ -35,6 +35,7 @@ import ctypes
 import os
 import tempfile
 import threading
+import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
@@ -44,8 +45,12 @@ import casadi
 import numpy as np
 
 from . import compiled
+from ..errors import DynagenError
+from .loop import (build_key, cached, describe_state, finish_run, grid_outputs_function, initial_state,
+                   loop_expressions, reference_on_grid, state_labels, to_plant)
+from .results import BatchResult, SimulationError
 
-__all__ = ["RodasError", "RodasIntegrator", "compile_rodas", "rodas_source"]
+__all__ = ["RodasError", "RodasIntegrator", "compile_rodas", "rodas_source", "rodas_integrator", "run", "run_batch"]
 
 #: Return codes of ``dg_integrate`` (csrc/rodas4.c) and what they mean.
 _CODES = {
@@ -60,7 +65,7 @@ _STATS = ("nsteps", "nreject", "nfevals", "njacs", "nlu")
 _OUTPUT_FAILED = -6
 
 
-class RodasError(RuntimeError):
+class RodasError(DynagenError, RuntimeError):
     """The compiled integrator failed.
 
     Attributes
@@ -464,3 +469,163 @@ def compile_rodas(ode: casadi.Function, name: str, *, outputs: casadi.Function |
     compiled.check_library(so, key, names)
     ny = 0 if outputs is None else sum(outputs.numel_out(i) for i in range(outputs.n_out()))
     return RodasIntegrator(so, ode.size1_in(1), ode.size1_in(2), ny, openmp=bool(omp))
+
+
+# --------------------------------------------------------------------------- the simulator's runner
+# The ``rodas`` entry of dynagen.backends.registry: the closed loop (dynagen.backends.loop) compiled with the
+# driver above, one C call per run.
+
+
+def rodas_integrator(plant, ctrl, coordinates: str = "plant"):
+    """The closed loop's compiled RODAS4 integrator (:class:`RodasIntegrator`) and ``x_r``.
+
+    Built once per controller, plant dynamics function, coordinates, compiler and cache folder, and cached
+    on disk by the C source's hash; ``(None, x_ref)`` without a C compiler. The controller's settings are
+    fixed once it is built (:class:`dynagen.control.Controller`), so the loop is determined by the plant's
+    CasADi dynamics function (the object itself is the key: a torque-input and an acceleration-input plant,
+    or two user plants of one name, never share a library) and the coordinates. The library also holds the
+    loop's grid outputs ``(t, s, p) -> (x, u)`` (:meth:`RodasIntegrator.outputs`):
+    the plant state with the reference added back and the controller's input, so that a run's whole
+    post-processing is one more C call over the grid.
+    """
+
+    def build():
+        tt, s, p, ode, x_ref, _ = loop_expressions(plant, ctrl, coordinates)
+        fn = casadi.Function("closed_loop", [tt, s, p], [ode])
+        post = grid_outputs_function(plant, ctrl, coordinates)
+        return compile_rodas(fn, f"{plant.name}_{ctrl.name}_{coordinates}", outputs=post), x_ref
+
+    return cached(ctrl, "rodas", (plant.f_casadi, plant.params.size, coordinates) + build_key(), build)
+
+
+def output_threads() -> int:
+    """2 when a second core is idle at this moment (the helper thread of :meth:`RodasIntegrator.integrate_outputs`
+    then computes the grid outputs while the integration runs), else 1 (after the integration, on this thread).
+
+    A helper on a core that another process keeps busy costs more than it saves (it takes time from the
+    integrator; BENCHMARKS.md has the headline run both ways), so the choice is made per call, from the
+    number of tasks running now (``/proc/loadavg``, this one included) against the cores this process may
+    use. The numbers are the same either way; only where they are computed changes.
+    """
+    cores = compiled.default_threads()
+    if cores < 2:
+        return 1
+    try:
+        fd = os.open("/proc/loadavg", os.O_RDONLY)
+        try:
+            running = int(os.read(fd, 128).split()[3].split(b"/")[0])
+        finally:
+            os.close(fd)
+    except (OSError, ValueError, IndexError):
+        return 2 if os.getloadavg()[0] < cores - 1 else 1  # the 1-minute average where /proc is not there
+    return 2 if running < cores else 1
+
+
+def run(backend, plant, x0, t, ctrl, options):
+    """One run of the closed loop's RODAS4 library: the whole horizon, and the grid outputs, in one C call.
+
+    Parameters
+    ----------
+    backend : dynagen.backends.registry.Backend
+    plant : dynagen.simulate.Plant
+    x0 : ndarray, shape (nx,)
+    t : ndarray, shape (N,)
+    ctrl : dynagen.control.Controller
+    options : dynagen.backends.loop.Options
+        ``atol`` may hold one entry per integrated state.
+
+    Returns
+    -------
+    dynagen.backends.results.SimulationResult or None
+        None where there is no C compiler (:func:`compile_rodas` has warned): the table's fallback runs.
+
+    Raises
+    ------
+    dynagen.backends.results.SimulationError
+        Where the integrator stopped (the state passed ``max_state``, the step limit, a step too small),
+        naming the time and the state at the last output time before.
+    """
+    rtol, atol, max_state, max_num_steps, coordinates = (options.rtol, options.atol, options.max_state,
+                                                          options.max_num_steps, options.coordinates)
+    integ, x_ref = rodas_integrator(plant, ctrl, coordinates)
+    if integ is None:
+        return None
+    s0 = initial_state(plant, ctrl, x0, t, x_ref)
+    try:
+        # The grid outputs (x with the reference added back, u) are computed alongside, on a second thread
+        # where there is a second core; wall_time is the integration's own, timed in C.
+        traj, y, info = integ.integrate_outputs(s0, plant.params, t, threads=output_threads(), rtol=rtol,
+                                                atol=atol, max_steps=max_num_steps, max_state=max_state)
+    except RodasError as exc:
+        where = ""
+        if exc.state is not None:
+            state = to_plant(x_ref, np.array([exc.state_time]), exc.state.reshape(1, -1), plant.nx)[0]
+            where = (f"; at the last output time before, t = {exc.state_time:.6g} s: "
+                     f"{describe_state(state, state_labels(plant, ctrl.nz))}")
+        raise SimulationError(f"{exc}{where}") from exc
+    wall = info.pop("integration_s")
+    nx = plant.nx
+    return finish_run(plant, ctrl, t, y[:, :nx], traj[:, nx:], y[:, nx:], backend.name, wall, info, max_state)
+
+
+def run_batch(backend, plant, x0, P, t, ctrl, options):
+    """The runs of a batch on the closed loop's RODAS4 library, ``options.chunk`` at a time, each run one C
+    call (and, with ``options.inputs``, its grid outputs another), spread over ``options.threads`` threads.
+
+    Parameters
+    ----------
+    backend : dynagen.backends.registry.Backend
+    plant : dynagen.simulate.Plant
+    x0 : ndarray, shape (B, nx)
+    P : ndarray, shape (B, n_params)
+        Validated parameters of each run.
+    t : ndarray, shape (N,)
+    ctrl : dynagen.control.Controller
+    options : dynagen.backends.loop.Options
+
+    Returns
+    -------
+    dynagen.backends.results.BatchResult or None
+        None where there is no C compiler (:func:`compile_rodas` has warned): the table's fallback runs.
+    """
+    integ, x_ref = rodas_integrator(plant, ctrl, options.coordinates)
+    if integ is None:
+        return None
+    rtol, atol, max_state, max_num_steps = options.rtol, options.atol, options.max_state, options.max_num_steps
+    threads, progress, inputs = options.threads, options.progress, bool(options.inputs)
+    B, nx = x0.shape
+    chunk = options.chunk or B
+    s0 = initial_state(plant, ctrl, x0, t, x_ref)
+    ns, nu = nx + ctrl.nz, integ.ny - nx
+    x = np.full((B, t.size, nx), np.nan)
+    z = np.full((B, t.size, ns - nx), np.nan)
+    u = np.full((B, t.size, nu), np.nan) if inputs else None
+    ok = np.zeros(B, dtype=bool)
+    t0 = time.perf_counter()
+    # Without the inputs the plant state is the integrated error plus the reference, the same on every run.
+    x_grid = None if inputs else reference_on_grid(x_ref, t)
+    for start in range(0, B, chunk):
+        stop = min(B, start + chunk)
+        if inputs:
+            traj, y, ok_k, _ = integ.integrate_batch(s0[start:stop], P[start:stop], t, threads=threads, outputs=True,
+                                                     rtol=rtol, atol=atol, max_steps=max_num_steps,
+                                                     max_state=max_state)
+            x[start:stop], u[start:stop] = y[..., :nx], y[..., nx:]
+        else:
+            traj, ok_k, _ = integ.integrate_batch(s0[start:stop], P[start:stop], t, threads=threads, rtol=rtol,
+                                                  atol=atol, max_steps=max_num_steps, max_state=max_state)
+            x[start:stop] = traj[..., :nx] if x_grid is None else traj[..., :nx] + x_grid
+        z[start:stop] = traj[..., nx:]
+        ok[start:stop] = ok_k
+        if progress is not None:
+            progress(stop, B)
+    wall = time.perf_counter() - t0
+    # RODAS4 stops a run at max_state in the integrated coordinates; the plant's own states are checked here.
+    bad = ~(np.abs(x).max(axis=(1, 2)) <= max_state)
+    if z.shape[2]:
+        bad |= ~(np.abs(z).max(axis=(1, 2)) <= max_state)
+    ok &= ~bad
+    x[~ok], z[~ok] = np.nan, np.nan
+    if u is not None:
+        u[~ok] = np.nan
+    return BatchResult(t, x, z, np.array(P), ok, wall, u, backend.name)

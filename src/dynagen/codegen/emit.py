@@ -31,6 +31,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..errors import DynagenError
 from .files import exec_file, read_stamp, write_if_changed
 from .manifest import (MANIFEST_SUFFIX, Manifest, compute_hash, package_parent, read_manifest, stale_reason,
                        sympy_version, toolkit_files)
@@ -38,7 +39,7 @@ from .manifest import (MANIFEST_SUFFIX, Manifest, compute_hash, package_parent, 
 __all__ = ["DeriveError", "ScriptResult", "find_scripts", "derive_scripts", "emit_specs"]
 
 
-class DeriveError(RuntimeError):
+class DeriveError(DynagenError, RuntimeError):
     """A derivation script that cannot be run or whose result cannot be written; the message says why."""
 
 
@@ -78,10 +79,11 @@ def _defines_build(path: Path) -> bool:
     return any(isinstance(node, ast.FunctionDef) and node.name == "build" for node in tree.body)
 
 
-def find_scripts(paths) -> list:
+def find_scripts(paths, suffixes=()) -> list:
     """Expand folders into the derivation scripts they hold (``*.py`` with a top-level ``def build``), sorted.
 
-    A file given by name is always a script (and must define ``build()``).
+    A file given by name is always a script (and must define ``build()``), or a description with one of
+    ``suffixes`` (``".urdf"``) that a loader turns into a system.
 
     Raises
     ------
@@ -92,10 +94,12 @@ def find_scripts(paths) -> list:
     for p in map(Path, paths):
         if p.is_dir():
             out += [f for f in sorted(p.glob("*.py")) if _defines_build(f)]
-        elif p.is_file() and p.suffix == ".py":
+        elif p.is_file() and (p.suffix == ".py" or p.suffix in suffixes):
             out.append(p)
         else:
-            raise DeriveError(f"{p}: not a derivation script (a .py file with build()) or a folder of them")
+            also = "".join(f", a {x} file" for x in suffixes)
+            raise DeriveError(f"{p}: not a derivation script (a .py file with build()){also} or a folder of "
+                              "scripts")
     return out
 
 
@@ -139,11 +143,20 @@ def _local_modules(folder: Path) -> dict:
     return out
 
 
-def _run_script(script: Path) -> list:
+def _run_script(script: Path, loaders=None) -> list:
     """Import ``script`` afresh under its own name and call its ``build()``, with its folder first on ``sys.path``.
 
     The folder stays on the path while ``build()`` runs: a script may import its parts lazily.
     """
+    if script.suffix != ".py":
+        # A description (a URDF) read by the loader the caller gave for its suffix: codegen knows no authoring API.
+        loader = (loaders or {}).get(script.suffix)
+        if loader is None:
+            raise DeriveError(f"{script}: no loader for {script.suffix} files (derivation scripts are .py)")
+        try:
+            return _as_specs(loader(script), script)
+        except DynagenError as exc:
+            raise DeriveError(f"{script}: {exc}") from exc
     folder = script.parent
     for name in _local_modules(folder):
         del sys.modules[name]
@@ -155,11 +168,10 @@ def _run_script(script: Path) -> list:
         module = exec_file(name, script)
         if not callable(getattr(module, "build", None)):
             raise DeriveError(f"{script} defines no build(): a derivation script returns its system(s) from build()")
-        from ..authoring import AuthoringError
-
         try:
             return _as_specs(module.build(), script)
-        except AuthoringError as exc:
+        except DynagenError as exc:
+            # An authoring error or a robot description refused: the message names what is wrong.
             raise DeriveError(f"{script}: {exc}") from exc
     finally:
         sys.path.remove(str(folder))
@@ -206,6 +218,8 @@ def emit_specs(specs, script: Path, outdir: Path, *, root: Path | None = None, i
     root = _common_root(script, outdir) if root is None else Path(root).resolve()
     files = set(_local_modules(script.parent).values()) if inputs is None else {Path(p).resolve() for p in inputs}
     files.add(script)
+    for spec in specs:
+        files |= {Path(f).resolve() for f in getattr(spec, "inputs", ())}
     outside = [p for p in files if not _is_under(p, root)]
     if outside:
         raise DeriveError(f"inputs {sorted(map(str, outside))} are not under the root folder {root}")
@@ -250,7 +264,7 @@ def _check_collision(manifest_path: Path, script: Path, root: Path) -> None:
 
 
 def derive_scripts(paths, outdir, *, force: bool = False, check: bool = False, root=None, regenerate=None,
-                   stream=None) -> list:
+                   stream=None, loaders=None) -> list:
     """Derive every stale script of ``paths`` (files or folders of scripts) into ``outdir``.
 
     Parameters
@@ -268,6 +282,9 @@ def derive_scripts(paths, outdir, *, force: bool = False, check: bool = False, r
         The command the headers name (default ``dynagen derive <script>``).
     stream : file, optional
         Where progress lines go (default stdout).
+    loaders : dict of str to callable, optional
+        File suffix (``".urdf"``) to a function ``path -> system`` for descriptions given by name
+        (:data:`dynagen.authoring.LOADERS`, which ``dynagen derive`` passes).
 
     Returns
     -------
@@ -276,7 +293,7 @@ def derive_scripts(paths, outdir, *, force: bool = False, check: bool = False, r
     stream = stream or sys.stdout
     outdir = Path(outdir).resolve()
     results = []
-    for script in find_scripts(paths):
+    for script in find_scripts(paths, tuple(loaders or ())):
         script = script.resolve()
         sroot = _common_root(script, outdir) if root is None else Path(root).resolve()
         manifest_path = outdir / f"{script.stem}{MANIFEST_SUFFIX}"
@@ -294,7 +311,7 @@ def derive_scripts(paths, outdir, *, force: bool = False, check: bool = False, r
             continue
         print(f"[{label}] deriving ({reason}) ...", file=stream, flush=True)
         t0 = time.perf_counter()
-        specs = _run_script(script)
+        specs = _run_script(script, loaders)
         res = emit_specs(specs, script, outdir, root=sroot, regenerate=regenerate)
         res.reason, res.seconds = reason, time.perf_counter() - t0
         done = ", ".join(res.written) if res.written else "no file changed"

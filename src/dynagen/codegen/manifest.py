@@ -33,6 +33,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
+from ..errors import DynagenError
 from .files import read_stamp
 
 __all__ = [
@@ -55,14 +56,15 @@ FORMAT = 1
 
 #: The files of the dynagen package that can change what a derivation generates (relative to the package's parent).
 TOOLKIT_PATTERNS = (
-    "dynagen/authoring.py",
+    "dynagen/authoring/*.py",
+    "dynagen/kinematic_tree.py",
     "dynagen/symbolic/*.py",
     "dynagen/codegen/*.py",
     "dynagen/codegen/templates/*.jinja",
 )
 
 
-class StaleGeneratedCodeError(RuntimeError):
+class StaleGeneratedCodeError(DynagenError, RuntimeError):
     """Generated code whose derivation's inputs changed since it was written; the message says what to run."""
 
 

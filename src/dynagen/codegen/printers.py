@@ -102,8 +102,8 @@ class CasadiPrinter(_PowMixin, PythonCodePrinter):
 class MathPrinter(_PowMixin, PythonCodePrinter):
     """Plain-float arithmetic with the ``math`` module: the single-point fast path of the numpy modules.
 
-    numpy ufuncs on 0-d values cost about a microsecond each; ``math`` on
-    Python floats a few tens of nanoseconds, so one state is evaluated this way.
+    numpy ufuncs on 0-d values pay a per-call overhead that ``math`` on Python
+    floats does not, so one state is evaluated this way.
 
     Where numpy returns NaN outside a function's domain, ``math`` raises; the
     point path must give the batch path's answer (the Delta's inverse

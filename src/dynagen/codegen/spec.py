@@ -258,6 +258,8 @@ class SystemSpec:
     documents : tuple of Document
     constants : dict of str to Any
         Extra plain-Python constants written into the generated modules.
+    inputs : tuple of Path
+        Data files the derivation read (a URDF): hashed with the script.
     """
 
     name: str
@@ -268,6 +270,7 @@ class SystemSpec:
     functions: tuple = ()
     documents: tuple = ()
     constants: dict = field(default_factory=dict)
+    inputs: tuple = ()
 
     def params_argument(self) -> Argument:
         """The ``params`` argument in the system's one ordering."""

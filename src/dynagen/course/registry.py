@@ -21,11 +21,27 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["Experiment", "ExperimentResult", "Knob", "Settings", "SettingsError", "experiment", "sweep", "registry",
-           "sweep_names", "sweep_spec", "MODULES", "BACKENDS"]
+from ..backends.registry import backend_names
+from ..errors import DynagenError
 
-#: The simulation backends an experiment's ``backend`` knob may name (see :func:`dynagen.simulate.simulate`).
-BACKENDS = ("casadi", "compiled", "rodas")
+__all__ = ["Experiment", "ExperimentResult", "Knob", "Settings", "SettingsError", "experiment", "sweep", "registry",
+           "sweep_names", "sweep_spec", "MODULES", "BACKENDS", "backend_choices"]
+
+
+
+def backend_choices() -> tuple:
+    """The simulation backends an experiment's ``backend`` knob may name, read from the one table
+    (:data:`dynagen.backends.registry.BACKENDS`): the entries that run every experiment, batches and error
+    coordinates included. ``dynagen run --backend`` offers the same.
+
+    >>> backend_choices()
+    ('casadi', 'compiled', 'rodas')
+    """
+    return backend_names(batches=True, error_coordinates=True)
+
+
+#: :func:`backend_choices` when the experiments declare their knobs.
+BACKENDS = backend_choices()
 
 # Experiment modules, in report order.
 MODULES = (
@@ -33,6 +49,8 @@ MODULES = (
     "dynagen.course.experiments.delta_identification",
     "dynagen.course.experiments.ballplate",
     "dynagen.course.experiments.ballplate_afl",
+    # Not the slides': the Franka Panda from its URDF, on the same runtime.
+    "dynagen.course.experiments.arm",
 )
 
 
@@ -80,7 +98,7 @@ class ExperimentResult:
         return cls(**{k: v for k, v in data.items() if k in known})
 
 
-class SettingsError(ValueError):
+class SettingsError(DynagenError, ValueError):
     """A ``--set`` name that is neither a knob nor a model parameter, or a value a knob does not take."""
 
 

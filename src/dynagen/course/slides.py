@@ -196,7 +196,8 @@ def slide_circle_z(robot: DeltaRobot | None = None):
     farther.)
 
     Everything the reading depends on (parameters, ``warn_tol``, ``singular_tol``, the joint box) is read
-    from ``robot`` itself on every call; nothing is cached (a call costs about 0.4 s).
+    from ``robot`` itself on every call; nothing is cached, so a caller that needs the reading twice keeps it
+    (each call searches the joint box again).
 
     Returns
     -------

@@ -4,14 +4,14 @@ Some models are rational in the state through a single known polynomial: in
 the ball and plate's torque-input model (slides, eq. 12) every entry is
 ``N / Delta^k`` with ``Delta`` the determinant of the plate inertia block.
 Lie derivatives and brackets of such fields swell as sympy expressions
-(``ad_f^2 g`` takes ~9 s, ``ad_f^3 g`` does not finish in minutes), and in a
-fraction field every operation pays a polynomial gcd (``ad_f^3 g``: ~400 s).
+(``ad_f^3 g`` of the ball and plate does not finish), and in a fraction field
+every operation pays a polynomial gcd, which dominates the cost.
 Keeping every denominator a power of the one ``Delta`` needs no gcd at all:
 
     d(N / Delta^k) = (N' Delta - k N Delta') / Delta^(k+1),
 
 sums bring both terms to the larger power, and everything else is sparse
-polynomial arithmetic over QQ (``ad_f^3 g`` in ~0.1 s).
+polynomial arithmetic over QQ.
 
 An angle ``s`` that occurs only inside sin and cos is represented by two
 ring generators ``sin_s``, ``cos_s`` with the chain rule

@@ -29,8 +29,8 @@ result carries.
 
 Symbolic cost guides the implementation: on matrices of the ball-and-plate
 size ``Matrix.rank()`` and the Bareiss determinant of sympy expressions do
-not finish in minutes while the Berkowitz determinant takes a fraction of a
-second, and ``simplify`` is far slower than ``factor``. So ranks come from
+not finish while the Berkowitz determinant is quick, and ``simplify`` is far
+slower than ``factor``. So ranks come from
 exact numbers, determinants are Berkowitz (run on sparse polynomials in
 ``QQ[symbols, sin, cos]``), factors come from ``factor_list`` (only the
 monomial content for determinants of more than ``factor_max_terms`` terms),
@@ -850,7 +850,7 @@ def _block_det(block: sp.Matrix):
     polynomial ring ``QQ[symbols, sin, cos, ...]`` (its fraction field if an
     entry has a denominator): the same algorithm as ``det(method="berkowitz")``
     but on sparse polynomials, which avoids expanding a nested expression
-    afterwards and is one to two orders of magnitude faster here.
+    afterwards and is much faster here.
     """
     from sympy.polys.matrices import DomainMatrix
     from sympy.polys.polyerrors import CoercionFailed
@@ -1156,7 +1156,7 @@ def full_rank_minors(
     factor_max_terms : int, optional
         Determinants with more terms are not factored completely (only their
         monomial and numeric content), since ``factor`` on hundreds of terms
-        takes seconds.
+        is slow.
 
     Returns
     -------

@@ -844,8 +844,8 @@ def workspace(outdir: Path, settings) -> ExperimentResult:
 
 
 # --------------------------------------------------------------------------- Monte Carlo sweeps
-def _delta_sweep(make_controller, make_path, t_final: float, threshold: float, atol_q: float = 1e-8,
-                 rtol: float = 1e-4):
+def delta_sweep(make_controller, make_path, t_final: float, threshold: float, atol_q: float = 1e-8,
+                rtol: float = 1e-4):
     """Sweep parts for one Delta law: the true masses drawn within +-20 %, the controller's model nominal.
 
     Draws: m_n, m_B, m_c, m_A and I_A of the plant each uniform in [0.8, 1.2] x
@@ -886,22 +886,22 @@ def _delta_sweep(make_controller, make_path, t_final: float, threshold: float, a
 
 
 # The tolerances of each sweep keep every run's metric within 1e-4 (relative) and q within 1e-7 rad of a
-# tight run (tests/test_sweep.py checks each). The adaptive laws track to about 1e-6 m: rtol 1e-4 with atol
-# 1e-8 rad on q does it (BENCHMARKS.md: 2e-5 and 2e-8 on 8 runs of 20 s) at a third of the cost of rtol
-# 1e-6 (3.8 s against 13.9 s for 1,000 runs of 20 s of the figure-eight). Computed torque and backstepping on
+# tight run (tests/library/test_sweep.py checks each). The adaptive laws track to about 1e-6 m: rtol 1e-4 with
+# atol 1e-8 rad on q does it (BENCHMARKS.md: 2e-5 and 2e-8 on 8 runs of 20 s) at far less cost than rtol 1e-6
+# (BENCHMARKS.md times both on 1,000 runs of the figure-eight). Computed torque and backstepping on
 # the circle track to 1e-7 m, where those tolerances miss the metric by 9e-4 and even rtol 1e-6 with atol
 # 1e-8 by 1.3e-4: they integrate at rtol 1e-6 with atol 1e-10 rad on q.
 
-_SWEEP_DOC = _delta_sweep.__doc__
+_SWEEP_DOC = delta_sweep.__doc__
 def _course_circle():
     return slide_circle(CIRCLE_Z)
 
 
 sweep("delta-ct-circle", "rms_error_after_1s_m", "Computed torque on the circle reading. " + _SWEEP_DOC)(
-    lambda: _delta_sweep(ComputedTorque, _course_circle, 10.0, 1e-3, atol_q=1e-10, rtol=1e-6))
+    lambda: delta_sweep(ComputedTorque, _course_circle, 10.0, 1e-3, atol_q=1e-10, rtol=1e-6))
 sweep("delta-bs-circle", "rms_error_after_1s_m", "Backstepping on the circle reading. " + _SWEEP_DOC)(
-    lambda: _delta_sweep(Backstepping, _course_circle, 10.0, 1e-3, atol_q=1e-10, rtol=1e-6))
+    lambda: delta_sweep(Backstepping, _course_circle, 10.0, 1e-3, atol_q=1e-10, rtol=1e-6))
 sweep("delta-adaptive-circle", "rms_error_after_1s_m", "Adaptive backstepping on the circle reading. " + _SWEEP_DOC)(
-    lambda: _delta_sweep(AdaptiveBackstepping, _course_circle, 10.0, 1e-3))
+    lambda: delta_sweep(AdaptiveBackstepping, _course_circle, 10.0, 1e-3))
 sweep("delta-adaptive-figure8", "rms_error_after_1s_m", "Adaptive backstepping on the figure-eight. " + _SWEEP_DOC)(
-    lambda: _delta_sweep(AdaptiveBackstepping, slide_figure_eight, 10.0, 1e-3))
+    lambda: delta_sweep(AdaptiveBackstepping, slide_figure_eight, 10.0, 1e-3))

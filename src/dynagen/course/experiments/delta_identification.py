@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ... import plots
+from ...backends.registry import backend as backend_entry
 from ...findings import Finding
 from ...identification import filtered_derivatives, information_matrix, information_summary, least_squares
 from ...metrics import time_rms
@@ -337,7 +338,8 @@ def _converged_time(t, rel, tol=0.01) -> float:
 
 
 def _adaptive_track(robot, law, t, backend):
-    atol = ATOL if backend != "rodas" else np.r_[[1e-9] * 3, [1e-7] * 3, [1e-10] * 3]
+    # A backend that takes a per-state atol gets one (the estimates' scale differs from the joints').
+    atol = np.r_[[1e-9] * 3, [1e-7] * 3, [1e-10] * 3] if backend_entry(backend).state_atol else ATOL
     return track(robot, law, t, backend=backend, coordinates="error", rtol=RTOL, atol=atol)
 
 
@@ -534,7 +536,7 @@ def _rig_data(robot, ref, t, counts, noise, rng, cutoff):
     """Simulate the rig (true plant, computed torque on a 20 % heavy model) and measure it: quantised angles,
     noisy torques, filtered derivatives. Returns the measured signals and the truth."""
     wrong = robot.with_params(**{n: RIG_MODEL_ERROR * robot.param(n) for n in ("m_n", "m_B", "m_c", "m_A", "I_A")})
-    # Compiled CVODES: at this tolerance the fastest (0.1 s a run against 0.2 s on RODAS4, 0.25 s on the VM).
+    # Compiled CVODES: at this tight tolerance it is faster than RODAS4 and the VM.
     res = track(robot, ComputedTorque(ref, model=wrong), t, backend="compiled", coordinates="error", rtol=1e-9,
                 atol=1e-11)
     q, dq, tau = res.x[:, :3], res.x[:, 3:], res.u

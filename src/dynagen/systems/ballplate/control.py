@@ -53,6 +53,8 @@ import casadi
 import numpy as np
 
 from ...control import Controller
+from ...errors import DynagenWarning
+from ...laws import chain_gains
 from ...metrics import time_rms
 from ...model import load_generated
 from ...trajectories import Path
@@ -100,29 +102,29 @@ def gain_matrix(row) -> np.ndarray:
 
 
 def place_gains(poles) -> np.ndarray:
-    """K (2, 8) placing each chain's poles at ``poles`` (4 distinct values, or 8: x chain then y chain).
+    """K (2, 8) placing each chain's poles at ``poles`` (4 values for both axes, or 8: x chain then y chain).
 
-    Uses ``scipy.signal.place_poles`` on the Brunovsky chain (A, B) of
-    :func:`chain_matrices`; single-input placement needs distinct poles.
+    Each axis's row is :func:`dynagen.laws.chain_gains` of its four poles (the coefficients of
+    ``prod (s - p_i)``, the gains of the Brunovsky chain of :func:`chain_matrices`), laid out as the slides' K.
+
+    Raises
+    ------
+    dynagen.laws.GainError
+        (a ``ValueError``) if a pole is not in the open left half-plane or a complex one lacks its conjugate.
 
     Examples
     --------
-    >>> place_gains([-1, -2, -3, -4])[0, :4].round(6)
-    array([24., 50., 35., 10.])
+    >>> place_gains([-1, -2, -3, -4])[0, :4].tolist()
+    [24.0, 50.0, 35.0, 10.0]
     """
-    from scipy.signal import place_poles
-
     p = np.asarray(poles)
     if p.shape == (4,):
         p = np.concatenate([p, p])
     if p.shape != (8,):
         raise ValueError(f"give 4 poles (both axes) or 8 (x then y), got shape {p.shape}")
-    if np.any(np.real(p) >= 0):
-        raise ValueError(f"poles must have negative real parts, got {p}")
-    A, B = chain_matrices()
     K = np.zeros((2, 8))
     for i in range(2):
-        K[i, 4 * i:4 * i + 4] = place_poles(A, B, p[4 * i:4 * i + 4]).gain_matrix.real.ravel()
+        K[i, 4 * i:4 * i + 4] = chain_gains(p[4 * i:4 * i + 4])
     return K
 
 
@@ -169,7 +171,7 @@ WIRINGS = ("torque", "pd", "pd+ff", "acceleration")
 _AXES = ("x", "y")
 
 
-class DecouplingFloorWarning(UserWarning):
+class DecouplingFloorWarning(DynagenWarning, UserWarning):
     """The AFL law's floor on ``|E_ii|`` acted during a run: there u is not eq. (17)'s linearizing law.
 
     Attributes
@@ -251,7 +253,6 @@ class BallPlateAFL(Controller):
             raise ValueError(f"gains K do not stabilise the chains of eq. (18): poles {poles}")
         self.wiring = wiring
         self.model = BallPlate() if model is None else model
-        self.params = np.asarray(self.model.params, dtype=float)
         self.kp, self.kd = float(kp), float(kd)
         self.singular_fraction = float(singular_fraction)
         self.floor = self.model.decoupling_floor(singular_fraction)
@@ -270,11 +271,8 @@ class BallPlateAFL(Controller):
         return self.reference
 
     def check_tracking(self, t, plant) -> None:
-        """Refuse a reference that takes the ball off the true plate within the run's horizon."""
-        model = plant.model if isinstance(getattr(plant, "model", None), BallPlate) else self.model
-        if not np.array_equal(model.params, plant.params):
-            model = model.with_params(plant.params)
-        model.check_on_plate(self.reference, t, self.margin)
+        """Refuse a reference that takes the ball off the true plate (``plant``'s) within the run's horizon."""
+        _true_plate(plant, self).check_on_plate(self.reference, t, self.margin)
 
     def start_state(self, t0: float, plant) -> np.ndarray:
         """The ball at rest at ``y_d(t0)``; the plate level and at rest."""
@@ -286,7 +284,7 @@ class BallPlateAFL(Controller):
         """CasADi expressions of the AFL law at (t, x): a dict with xi, xi_d, nu, Gamma, E (diagonal),
         E_used, u (plate accelerations)."""
         afl = self.model.afl_casadi
-        p = casadi.DM(self.params)
+        p = casadi.DM(self.model.params)
         jet = _jet(self.reference, t)
         xi = afl.coordinates(x, p)
         xi_d = casadi.vertcat(jet[0, 0:4].T, jet[1, 0:4].T)
@@ -351,7 +349,7 @@ class BallPlateAFL(Controller):
     def symbolic(self, t, x, z):
         out = self.law(t, x)
         u = out["u"]
-        p = casadi.DM(self.params)
+        p = casadi.DM(self.model.params)
         if self.wiring == "acceleration":
             return u, None
         plate_torque = self.model.casadi.plate_torque
@@ -362,6 +360,28 @@ class BallPlateAFL(Controller):
         if self.wiring == "pd+ff":
             tau = tau + plate_torque(x, u, p)
         return tau, casadi.vertcat(omega_r, u)
+
+
+def _true_plate(plant, ctrl: BallPlateAFL) -> BallPlate:
+    """The plate ``plant`` is simulated with: its own model, which holds its parameters.
+
+    A plant without a :class:`BallPlate` (a bare :class:`~dynagen.simulate.Plant`, or one of a plain
+    :class:`~dynagen.model.Model`) has no plate of its own; the controller's stands in for it only where the
+    two have the same parameters, so that no limit is read from a plate the plant is not.
+
+    Raises
+    ------
+    TypeError
+        If the plant has no plate of its own and its parameters are not those the controller believes.
+    """
+    model = getattr(plant, "model", None)
+    if isinstance(model, BallPlate):
+        return model
+    if np.array_equal(plant.params, ctrl.model.params):
+        return ctrl.model
+    raise TypeError(f"plant {plant.name} has no plate of its own (its model is {type(model).__name__}, not a "
+                    f"BallPlate) and its parameters {np.asarray(plant.params).tolist()} are not those {ctrl.name} "
+                    f"believes {ctrl.model.params.tolist()}: build it as BallPlate(...).plant()")
 
 
 # --------------------------------------------------------------------------- initial states and diagnostics
@@ -617,8 +637,7 @@ def afl_metrics(plant, ctrl: BallPlateAFL, result, diagnostics: Diagnostics | No
     t = result.t
     err = np.linalg.norm(d.position_error, axis=1)
     window = t >= min(settle, t[-1])
-    model = plant.model if isinstance(getattr(plant, "model", None), BallPlate) else ctrl.model
-    limit = model.with_params(plant.params).plate_limit(0.0)
+    limit = _true_plate(plant, ctrl).plate_limit(0.0)
     off = np.nonzero(np.abs(result.x[:, 0:2]).max(axis=1) >= limit)[0]
     return {
         # A time average over [settle, end] (trapezoid), not a mean over samples.

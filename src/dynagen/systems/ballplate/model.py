@@ -8,7 +8,9 @@ own: how far the ball may go (:meth:`BallPlate.plate_limit`), the check that
 a reference path stays on the plate (:meth:`BallPlate.check_on_plate`), the
 inertia ratio calE and the floor the AFL law keeps |E_ii| above
 (:meth:`BallPlate.decoupling_floor`). Its output is the ball's position
-(x, y) on the plate.
+(x, y) on the plate. The slides' equations behind the generated functions,
+and the derivation's checks of them, are in ``generated/ballplate.md`` and
+``generated/ballplate_afl.md``.
 
 Runtime module: numpy, CasADi and the generated modules only.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...errors import DynagenError
 from ...model import Model, load_generated
 
 __all__ = ["BallPlate", "ReferenceOffPlate", "PLATE_MARGIN"]
@@ -25,7 +28,7 @@ __all__ = ["BallPlate", "ReferenceOffPlate", "PLATE_MARGIN"]
 PLATE_MARGIN = 0.02
 
 
-class ReferenceOffPlate(ValueError):
+class ReferenceOffPlate(DynagenError, ValueError):
     """A reference that would take the ball off the plate; the message names the time and coordinate."""
 
 

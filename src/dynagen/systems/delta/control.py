@@ -1,90 +1,40 @@
-"""Delta robot control: the slides' four joint-space laws and the references they track.
+"""Delta robot control: the references the laws track, the slides' four joint-space laws, and excitation.
 
 References
 ----------
-A Cartesian path ``X_d(t)`` (:mod:`dynagen.trajectories`, exact AD
-derivatives) is mapped to joint space *exactly* by the generated
-``delta_joint_reference``: ``q_d = IK(X_d)``, ``q'_d = J^-1 X'_d``,
-``q''_d = J^-1 (X''_d - J' q'_d)``. :class:`JointReference` does that inside
-the controller's CasADi graph (so the reference is integrated in the same
-CVODES call as plant and controller) and, before anything is simulated,
-checks the sampled path against the robot's reach and its joint box
-(``DeltaRobot.joint_range``): a path that leaves the reach is refused with
-:class:`PathOutOfReachError`, one whose joint angles leave the box with
-:class:`PathOutOfJointRangeError`; both give the first time it leaves
-(bisected to 1e-9 s between the samples).
+:class:`JointReference` maps a Cartesian path ``X_d(t)`` (:mod:`dynagen.trajectories`) exactly to joint space
+with the generated ``delta_joint_reference`` (``q_d = IK(X_d)``, ``q'_d = J^-1 X'_d``,
+``q''_d = J^-1 (X''_d - J' q'_d)``), inside the law's CasADi graph. Before anything is simulated it checks the
+sampled path against the reach (:class:`PathOutOfReachError`), the joint box ``DeltaRobot.joint_range``
+(:class:`PathOutOfJointRangeError`) and the singularities, each refusal giving the first time (bisected to
+1e-9 s).
 
-Control laws (section "Control" of the slides)
-----------------------------------------------
-Each law is a :class:`dynagen.control.Controller` whose ``symbolic`` uses the
-generated CasADi model with the *controller's own* parameter vector
-(``model``); the plant is always simulated with the true parameters. Gains
-accept a scalar (times the identity), a vector (diagonal) or a symmetric
-positive-definite 3x3 matrix.
+Laws
+----
+Each law is the generic law of :mod:`dynagen.laws` on the Delta's model (the controller's own parameter
+vector; the plant is simulated with its own, true, one), with a :class:`JointReference` and the slides'
+default gains; where the slides print a different law, an argument selects the printed one:
 
-:class:`PDGravity`, eq. (4), ``e = q_d - q``::
+* :class:`PDGravity`: :class:`dynagen.laws.PDGravity`, eq. (4);
+* :class:`ComputedTorque`: :class:`dynagen.laws.ComputedTorque`; ``form="slides"`` is eq. (5) as printed;
+* :class:`Backstepping`: :class:`dynagen.laws.Backstepping`, eq. (6) with the coupling term that cancels
+  the cross term of V; ``coupling="slides"`` is the printed ``+J^T e``;
+* :class:`AdaptiveBackstepping`: :class:`dynagen.laws.SlotineLi` with ``form="backstepping"`` on the regressor
+  of ``pi = (m_nt, I_b, r_Gb)`` (the generated ``reference_regressor``), weighted by the slides' R;
+  ``update="slides"`` is the printed sign of the update.
 
-    tau = K_P e + K_D e' + G(q),                         K_P = 1500, K_D = 60
-
-:class:`ComputedTorque`, ``e = q_d - q``. Default (``form="textbook"``)::
-
-    tau = M(q) (q''_d + K_D e' + K_P e) + C(q, q') q' + G(q),    K_P = 500, K_D = 100
-
-  With the exact model this gives ``e'' + K_D e' + K_P e = 0`` joint by joint.
-  The slides' eq. (5) puts the PD terms outside M
-  (``tau = M q''_d + C q' + G + K_P e + K_D e'``, ``form="slides"``), which
-  gives ``M(q) e'' + K_D e' + K_P e = 0`` instead: a PD with feed-forward,
-  stable while K_D dominates M'/2 (``V = 1/2 e'^T M e' + 1/2 e^T K_P e`` has
-  ``V' = -e'^T (K_D - M'/2) e'``), but not the decoupled linear error dynamics
-  computed torque is for: its poles move with M(q) (fast about -K_D/M ~ -1.4e4
-  s^-1 here, slow about -K_P/K_D = -5.0 s^-1 against the textbook -5.28 s^-1)
-  and the same numbers are far stiffer gains (K_P/M ~ 7e4 s^-2 against 500).
-
-:class:`Backstepping`, eq. (6), ``e = q - q_d``::
-
-    q'_r = q'_d - Lambda e,   q''_r = q''_d - Lambda e',   s = q' - q'_r = e' + Lambda e
-    tau = M q''_r + C(q, q') q'_r + G - K_d s - e,         K_d = 50, Lambda = 400
-
-  Then ``M s' + (C + K_d) s + e = 0`` and ``V = 1/2 s^T M s + 1/2 e^T e`` has
-  ``V' = -s^T K_d s - e^T Lambda e + 1/2 s^T (M' - 2C) s = -s^T K_d s - e^T Lambda e``
-  (``M' - 2C`` is skew for the generated ``C = m_nt J^T J'``). The coupling
-  term must be ``-e`` with ``e = q - q_d`` (the sign that ``q'_r = q'_d - Lambda e``
-  already fixes): it cancels the cross term ``e^T s`` that ``V`` produces.
-  The slides print ``+J^T e``: with a joint error that term has the wrong sign
-  and ``J^T`` makes it dimensionally a Cartesian force; it would be right only
-  to first order and only if ``e`` meant the Cartesian error ``X_d - X``
-  (``J^T (X_d - X) ~ -J^T J (q - q_d)``). With these gains the printed sign
-  does not destabilise the loop (``K_d Lambda`` dominates), but no Lyapunov
-  argument covers it; this module implements ``-e``.
-
-:class:`AdaptiveBackstepping`, the same ``e, s, q'_r, q''_r``::
-
-    tau = Y(q, q', q'_r, q''_r) pi_hat - K_d s - e,     pi_hat' = -R^-1 Y^T s,   R = 30
-
-  with the Slotine-Li regressor ``Y pi = M q''_r + C q'_r + G`` and
-  ``pi = (m_nt, I_b, r_Gb)``. Then ``M s' = Y pi~ - (C + K_d) s - e``
-  (``pi~ = pi_hat - pi``) and ``V = 1/2 s^T M s + 1/2 e^T e + 1/2 pi~^T R pi~``
-  has ``V' = -s^T K_d s - e^T Lambda e <= 0``: bounded ``pi_hat``, ``s, e -> 0``
-  (Barbalat), no claim that ``pi_hat -> pi``. The slides print
-  ``pi_hat' = +R^-1 Y^T s``, which is the same law written with the opposite
-  sign of ``s``: it is right for ``e = q_d - q``, ``s = q'_r - q'`` (and then
-  ``tau = Y pi_hat + K_d s + e``); mixed with ``tau = Y pi_hat - K_d s - e`` and
-  ``s = q' - q'_r``, as printed, it makes ``V' = -s^T K_d s - e^T Lambda e + 2 s^T Y pi~``
-  and drives the estimates the wrong way. The slides' ``Y(q, q', q'')`` is
-  read as the Slotine-Li ``Y(q, q', q'_r, q''_r)``: the law must not need the
-  measured acceleration.
+The sliding laws use the slides' signs, ``e = q - q_d``, ``s = q' - q'_r``, which are Slotine and Li's and
+those of :mod:`dynagen.laws`. The slides' equations, the derivation and what the printed forms change are in
+the generated reports: ``generated/delta.md`` (the model, ``pi`` and the regressor) and
+``generated/errata.md`` (findings ``delta.eq4`` to ``delta.eq6``, ``delta.adaptive-*``).
 
 Parameter convergence
 ---------------------
-:func:`excitation` evaluates the slides' ``Sigma = int_T^{T+Delta} Y^T Y dt``
-on sliding windows: singular values, condition number and numerical rank at
-a stated tolerance relative to the largest singular value, plus the time
-constant ``Delta R K_d / sigma_i`` with which the estimation error decays
-along each singular direction (quasi-static ``s ~ K_d^-1 Y pi~``, so
-``pi~' ~ -(R K_d)^-1 Y^T Y pi~``).
+:func:`excitation` evaluates the slides' ``Sigma = int_T^{T+Delta} Y^T Y dt`` on sliding windows: singular
+values, condition number, numerical rank at a tolerance relative to the largest singular value, and the time
+constants ``Delta R K_d / sigma_i`` of the estimation error along each singular direction.
 
-Runtime module: numpy, casadi, the generated Delta modules and
-:mod:`dynagen.delta`; never sympy or jinja2.
+Runtime module: numpy, casadi, the generated Delta modules and :mod:`dynagen.laws`; never sympy or jinja2.
 """
 
 from __future__ import annotations
@@ -96,6 +46,7 @@ from dataclasses import dataclass
 import casadi
 import numpy as np
 
+from ... import laws
 from ...control import Controller
 from ...trajectories import Path
 from .robot import DeltaRobot, JointLimitError, SingularConfigurationError, SingularityWarning, UnreachableError
@@ -168,23 +119,6 @@ def _first_time(ok, t_in, t_out):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ok(mid) else (lo, mid)
     return hi
-
-
-def _gain(value, name):
-    """A gain as a symmetric positive-definite 3x3 array (scalar -> times identity, vector -> diagonal)."""
-    a = np.asarray(value, dtype=float)
-    if a.ndim == 0:
-        a = a * np.eye(3)
-    elif a.shape == (3,):
-        a = np.diag(a)
-    if a.shape != (3, 3) or not np.isfinite(a).all():
-        raise ValueError(f"{name} must be a scalar, a 3-vector or a 3x3 matrix of finite numbers, got {value!r}")
-    if not np.allclose(a, a.T, rtol=0, atol=1e-12 * np.abs(a).max()):
-        raise ValueError(f"{name} must be symmetric, got {a.tolist()}")
-    lo = float(np.linalg.eigvalsh(a).min())
-    if lo <= 0:
-        raise ValueError(f"{name} must be positive definite; smallest eigenvalue {lo:g}")
-    return a
 
 
 class JointReference:
@@ -363,76 +297,37 @@ class JointReference:
 
 
 # ---------------------------------------------------------------------------------------------- controllers
-class DeltaController(Controller):
-    """Base of the Delta laws: a checked :class:`JointReference` and the controller's own model.
+def _law_model(reference, model):
+    """The law's model: ``model``, or by default the robot the checked ``reference`` was mapped with."""
+    if not isinstance(reference, JointReference):
+        raise TypeError(f"reference must be a JointReference (checked path), got {reference!r}")
+    return reference.robot if model is None else model
 
-    Parameters
-    ----------
-    reference : JointReference
-    model : DeltaRobot, optional
-        The controller's model (its parameter vector enters every generated function the law calls);
-        default ``reference.robot``. The plant is simulated with its own, true, parameters.
+
+class DeltaController(Controller):
+    """What the Delta adds to each generic law: a checked :class:`JointReference`, its horizon, ``q - q_d``.
+
+    The laws derive from it and from their law of :mod:`dynagen.laws`, which is built with the law's model
+    (the argument ``model``, a :class:`DeltaRobot`; default ``reference.robot``): its parameter vector enters
+    every generated function the law calls, while the plant is simulated with its own, true, parameters. The
+    tracked path is the reference's Cartesian path, followed by the platform point (the Delta's output).
     """
 
     nx, nu = 6, 3
     name = "delta"
-    error_sign = +1  # e = error_sign * (q - q_d)
-
-    def __init__(self, reference: JointReference, model: DeltaRobot | None = None):
-        if not isinstance(reference, JointReference):
-            raise TypeError(f"reference must be a JointReference (checked path), got {reference!r}")
-        self.reference = reference
-        self.model = reference.robot if model is None else model
-        self._p = casadi.DM(self.model.params)
-
-    # generated model with the controller's parameters, called on CasADi symbols
-    def _M(self, q):
-        return self.model.casadi.mass_matrix(q, self._p)
-
-    def _C(self, q, dq):
-        return self.model.casadi.coriolis_matrix(q, dq, self._p)
-
-    def _G(self, q):
-        return self.model.casadi.gravity_vector(q, self._p)
-
-    def _finish(self, u, zdot=None):
-        # The generated functions each rebuild J(q) from the direct kinematics; merge the copies.
-        if zdot is None:
-            return casadi.cse(u), None
-        u, zdot = casadi.cse([u, zdot])
-        return u, zdot
-
-    @property
-    def gains(self) -> dict:
-        """The law's gains by name (3x3 arrays)."""
-        raise NotImplementedError
-
-    def reference_state(self, t):
-        """``((q_d, q'_d), (q'_d, q''_d))`` of the checked reference, for error-coordinate simulation."""
-        qd, dqd, ddqd = self.reference.symbolic(t)
-        return casadi.vertcat(qd, dqd), casadi.vertcat(dqd, ddqd)
-
-    def tracked_path(self) -> Path:
-        """The Cartesian path ``X_d(t)`` [m]: the platform point (the Delta's output) follows it."""
-        return self.reference.path
 
     def check_tracking(self, t, plant) -> None:
         """Refuse a grid outside the horizon the reference was checked on."""
         self.reference.check_horizon(t)
 
-    def start_state(self, t0: float, plant) -> np.ndarray:
-        """At rest on the reference: ``q = q_d(t0)``, ``q' = 0``."""
-        qd0, _, _ = self.reference.joint(np.array([t0]))
-        return np.concatenate([qd0[0], np.zeros(3)])
-
     def joint_errors(self, t, x):
-        """``(q - q_d, q' - q'_d)`` [rad, rad/s] on the grid ``t`` (N,) for states ``x`` (N, 6)."""
+        """``(q - q_d, q' - q'_d)`` [rad, rad/s] on the grid ``t`` (N,) for states ``x`` (N, 6) (the slides' sign)."""
         qd, dqd, _ = self.reference.joint(t)
         x = np.asarray(x, dtype=float)
         return x[:, :3] - qd, x[:, 3:] - dqd
 
 
-class PDGravity(DeltaController):
+class PDGravity(DeltaController, laws.PDGravity):
     """PD with gravity compensation, eq. (4): ``tau = K_P e + K_D e' + G(q)``, ``e = q_d - q``.
 
     Parameters
@@ -442,32 +337,13 @@ class PDGravity(DeltaController):
         K_P [N m/rad] and K_D [N m s/rad]; slides: 1500 and 60.
     model : DeltaRobot, optional
         Model for G(q).
-
-    Notes
-    -----
-    For a constant q_d, ``V = 1/2 q'^T M q' + 1/2 e^T K_P e`` has ``V' = -q'^T K_D q'`` and LaSalle gives
-    ``q -> q_d`` with zero steady-state error, because G is cancelled exactly (not because of an integrator).
     """
 
-    name = "delta_pd"
-
     def __init__(self, reference, kp=1500.0, kd=60.0, model=None):
-        super().__init__(reference, model)
-        self.kp, self.kd = _gain(kp, "kp"), _gain(kd, "kd")
-
-    @property
-    def gains(self):
-        return {"K_P": self.kp, "K_D": self.kd}
-
-    def symbolic(self, t, x, z):
-        q, dq = x[:3], x[3:]
-        qd, dqd, _ = self.reference.symbolic(t)
-        e, de = qd - q, dqd - dq
-        return self._finish(casadi.mtimes(casadi.DM(self.kp), e) + casadi.mtimes(casadi.DM(self.kd), de)
-                            + self._G(q))
+        laws.PDGravity.__init__(self, _law_model(reference, model), reference, kp, kd)
 
 
-class ComputedTorque(DeltaController):
+class ComputedTorque(DeltaController, laws.ComputedTorque):
     """Computed torque, ``e = q_d - q``: textbook (default) or the slides' eq. (5).
 
     Parameters
@@ -484,88 +360,15 @@ class ComputedTorque(DeltaController):
         Model for M, C, G.
     """
 
-    name = "delta_ct"
-
     def __init__(self, reference, kp=500.0, kd=100.0, form="textbook", model=None):
-        super().__init__(reference, model)
-        if form not in ("textbook", "slides"):
-            raise ValueError(f"form must be 'textbook' or 'slides', got {form!r}")
-        self.kp, self.kd, self.form = _gain(kp, "kp"), _gain(kd, "kd"), form
-        self.name = "delta_ct" if form == "textbook" else "delta_ct_slides"
-
-    @property
-    def gains(self):
-        return {"K_P": self.kp, "K_D": self.kd}
-
-    def error_poles(self) -> np.ndarray:
-        """Roots of ``det(s^2 I + K_D s + K_P)`` (textbook form, exact model) [s^-1], shape (6,)."""
-        A = np.block([[np.zeros((3, 3)), np.eye(3)], [-self.kp, -self.kd]])
-        return np.sort_complex(np.linalg.eigvals(A))
-
-    def symbolic(self, t, x, z):
-        q, dq = x[:3], x[3:]
-        qd, dqd, ddqd = self.reference.symbolic(t)
-        e, de = qd - q, dqd - dq
-        pd = casadi.mtimes(casadi.DM(self.kp), e) + casadi.mtimes(casadi.DM(self.kd), de)
-        M, C, G = self._M(q), self._C(q, dq), self._G(q)
-        if self.form == "textbook":
-            tau = casadi.mtimes(M, ddqd + pd) + casadi.mtimes(C, dq) + G
-        else:
-            tau = casadi.mtimes(M, ddqd) + casadi.mtimes(C, dq) + G + pd
-        return self._finish(tau)
+        laws.ComputedTorque.__init__(self, _law_model(reference, model), reference, kp, kd, form)
 
 
-class _SlidingSurface(DeltaController):
-    """``e = q - q_d``, ``q'_r = q'_d - Lambda e``, ``q''_r = q''_d - Lambda e'``, ``s = q' - q'_r``."""
-
-    def __init__(self, reference, kd, lam, model):
-        super().__init__(reference, model)
-        self.kd, self.lam = _gain(kd, "kd"), _gain(lam, "lam")
-
-    def _surface(self, t, x):
-        q, dq = x[:3], x[3:]
-        qd, dqd, ddqd = self.reference.symbolic(t)
-        L = casadi.DM(self.lam)
-        e, de = q - qd, dq - dqd
-        dqr = dqd - casadi.mtimes(L, e)
-        ddqr = ddqd - casadi.mtimes(L, de)
-        return q, dq, e, dqr, ddqr, dq - dqr
-
-    def sliding_variables(self, t, x):
-        """Numeric ``(e, e', s)`` on the grid ``t`` (N,) for states ``x`` (N, 6), ``e = q - q_d``."""
-        e, de = self.joint_errors(t, x)
-        return e, de, de + e @ self.lam.T
-
-    def lyapunov(self, t, x, z=None, params=None):
-        """``V = 1/2 s^T M s + 1/2 e^T e (+ 1/2 pi~^T R pi~)`` and its dissipation ``W = s^T K_d s + e^T Lambda e``.
-
-        Parameters
-        ----------
-        t : array_like, shape (N,)
-        x : array_like, shape (N, 6)
-        z : array_like, shape (N, 3), optional
-            Estimates pi_hat (adaptive law only).
-        params : array_like, shape (9,), optional
-            The true parameters (M and pi); default the controller's model.
-
-        Returns
-        -------
-        (V, W) : ndarrays, shape (N,)
-            With the true model ``V' = -W`` exactly.
-        """
-        p = self.model.params if params is None else np.asarray(params, dtype=float)
-        e, _, s = self.sliding_variables(t, x)
-        M = self.model.numpy.mass_matrix(np.asarray(x)[:, :3], p)
-        V = 0.5 * np.einsum("ni,nij,nj->n", s, M, s) + 0.5 * np.einsum("ni,ni->n", e, e)
-        if z is not None and getattr(self, "nz", 0):
-            pt = np.asarray(z, dtype=float) - self.model.numpy.dynamic_parameters(p)
-            V = V + 0.5 * np.einsum("ni,ij,nj->n", pt, self.R, pt)
-        W = np.einsum("ni,ij,nj->n", s, self.kd, s) + np.einsum("ni,ij,nj->n", e, self.lam, e)
-        return V, W
-
-
-class Backstepping(_SlidingSurface):
+class Backstepping(DeltaController, laws.Backstepping):
     """Backstepping, eq. (6) with the Lyapunov sign: ``tau = M q''_r + C q'_r + G - K_d s - e``, ``e = q - q_d``.
+
+    That is :class:`dynagen.laws.Backstepping` (the slides' signs are Slotine and Li's). :meth:`lyapunov` gives
+    ``V = 1/2 s^T M s + 1/2 e^T e`` and ``W = s^T K_d s + e^T Lambda e`` (``V' = -W`` with the true model).
 
     Parameters
     ----------
@@ -581,10 +384,8 @@ class Backstepping(_SlidingSurface):
         ``+J(q)^T e``, kept to measure what it changes (V' is then no longer ``-W``).
     """
 
-    name = "delta_bs"
-
     def __init__(self, reference, kd=50.0, lam=400.0, model=None, coupling="lyapunov"):
-        super().__init__(reference, kd, lam, model)
+        laws.Backstepping.__init__(self, _law_model(reference, model), reference, kd, lam)
         if coupling not in ("lyapunov", "slides"):
             raise ValueError(f"coupling must be 'lyapunov' or 'slides', got {coupling!r}")
         self.coupling = coupling
@@ -593,21 +394,22 @@ class Backstepping(_SlidingSurface):
 
     @property
     def gains(self):
+        """The law's gains under the slides' names (3x3 arrays)."""
         return {"K_d": self.kd, "Lambda": self.lam}
 
-    def symbolic(self, t, x, z):
-        q, dq, e, dqr, ddqr, s = self._surface(t, x)
+    def coupling_term(self, x, e):
+        """``-e`` (the Lyapunov term), or the printed ``+J(q)^T e``; ``e = q - q_d``."""
         if self.coupling == "lyapunov":
-            couple = -e
-        else:
-            couple = casadi.mtimes(self.model.casadi.jacobian(q, self._p).T, e)
-        tau = (casadi.mtimes(self._M(q), ddqr) + casadi.mtimes(self._C(q, dq), dqr) + self._G(q)
-               - casadi.mtimes(casadi.DM(self.kd), s) + couple)
-        return self._finish(tau)
+            return -e
+        return casadi.mtimes(self.evaluate("jacobian", x).T, e)
 
 
-class AdaptiveBackstepping(_SlidingSurface):
+class AdaptiveBackstepping(DeltaController, laws.SlotineLi):
     """Adaptive backstepping: ``tau = Y pi_hat - K_d s - e``, ``pi_hat' = -R^-1 Y^T s``; ``z = pi_hat`` (nz = 3).
+
+    That is :class:`dynagen.laws.SlotineLi` (``form="backstepping"``, weight ``R = Gamma^-1``) on the generated
+    Slotine-Li regressor ``Y(q, q', q'_r, q''_r)`` of ``pi = (m_nt, I_b, r_Gb)``.
+    :meth:`lyapunov` gives ``V = 1/2 s^T M s + 1/2 e^T e + 1/2 pi~^T R pi~`` and ``W = s^T K_d s + e^T Lambda e``.
 
     Parameters
     ----------
@@ -628,51 +430,32 @@ class AdaptiveBackstepping(_SlidingSurface):
         ``+R^-1 Y^T s`` with the same ``s``, kept to show that it makes V grow.
     """
 
-    name = "delta_abs"
-    nz = 3
-
     def __init__(self, reference, kd=50.0, lam=400.0, R=30.0, pi0=None, model=None, adapt=True,
                  update="lyapunov"):
-        super().__init__(reference, kd, lam, model)
         if update not in ("lyapunov", "slides"):
             raise ValueError(f"update must be 'lyapunov' or 'slides', got {update!r}")
+        model = _law_model(reference, model)
+        if pi0 is None:
+            pi0 = 0.5 * model.numpy.dynamic_parameters(model.params)
+        # Checked here too, so that a bad R is refused under its own name rather than as the generic weight.
+        R = laws.gain(R, 3, "R")
+        laws.SlotineLi.__init__(self, model, reference, kd, lam, None, pi0, weight=R, regressor="regressor",
+                                form="backstepping", adapt=adapt)
+        self.R, self.Rinv, self.pi0 = self.gamma_inv, self.gamma, self.theta0
         self.update = update
-        self.R = _gain(R, "R")
-        self.Rinv = np.linalg.inv(self.R)
-        pi_model = self.model.numpy.dynamic_parameters(self.model.params)
-        self.pi0 = 0.5 * pi_model if pi0 is None else np.asarray(pi0, dtype=float).reshape(3)
-        self.adapt = bool(adapt)
-        self.name = "delta_abs_frozen" if not adapt else ("delta_abs" if update == "lyapunov" else "delta_abs_slides")
+        if adapt and update == "slides":
+            self.name = "delta_abs_slides"
 
     @property
     def gains(self):
+        """The law's gains under the slides' names (3x3 arrays)."""
         return {"K_d": self.kd, "Lambda": self.lam, "R": self.R}
 
-    def initial_state(self):
-        return self.pi0.copy()
-
-    def _Y(self, q, dq, dqr, ddqr):
-        return self.model.casadi.reference_regressor(q, dq, dqr, ddqr, self._p)
-
-    def symbolic(self, t, x, z):
-        q, dq, e, dqr, ddqr, s = self._surface(t, x)
-        Y = self._Y(q, dq, dqr, ddqr)
-        tau = casadi.mtimes(Y, z) - casadi.mtimes(casadi.DM(self.kd), s) - e
-        if self.adapt:
-            sign = -1.0 if self.update == "lyapunov" else 1.0
-            zdot = sign * casadi.mtimes(casadi.DM(self.Rinv), casadi.mtimes(Y.T, s))
-        else:
-            zdot = casadi.DM.zeros(3, 1)
-        return self._finish(tau, zdot)
-
-    def regressor_along(self, t, x):
-        """The Slotine-Li ``Y(q, q', q'_r, q''_r)`` the law used along a run, shape (N, 3, 3)."""
-        qd, dqd, ddqd = self.reference.joint(t)
-        x = np.asarray(x, dtype=float)
-        q, dq = x[:, :3], x[:, 3:]
-        e, de = q - qd, dq - dqd
-        dqr, ddqr = dqd - e @ self.lam.T, ddqd - de @ self.lam.T
-        return self.model.numpy.reference_regressor(q, dq, dqr, ddqr, self.model.params)
+    def estimate_rate(self, Y, s):
+        """``-R^-1 Y^T s`` (the Lyapunov sign), or the printed ``+R^-1 Y^T s``; ``s = q' - q'_r``."""
+        if self.update == "lyapunov":
+            return super().estimate_rate(Y, s)
+        return casadi.mtimes(casadi.DM(self.Rinv), casadi.mtimes(Y.T, s))
 
 
 # ---------------------------------------------------------------------------------------------- running

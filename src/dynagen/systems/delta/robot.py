@@ -35,7 +35,8 @@ Singularity measures (both dimensionless, in [0, 1]):
     forearm i and the direction in which elbow i moves. It is ``0`` where a
     rear arm and its forearm are aligned in the arm's plane (serial
     singularity: the boundary of reach, where ``J`` loses rank and
-    ``J^-1`` blows up). On the elbow-out branch ``Phi_q,ii = -sqrt(Delta_i)``.
+    ``J^-1`` blows up). On the elbow-out branch ``Phi_q,ii = -sqrt(Delta_i)``
+    (derived in ``generated/delta.md``, section on the inverse kinematics).
 
 Thresholds: ``SINGULAR_TOL = 1e-3`` (below it the joint-to-Cartesian gains
 exceed their nominal size by 1000x; raise) and ``WARN_TOL = 0.05`` (the
@@ -58,6 +59,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dynagen.errors import DynagenError, DynagenWarning
 from dynagen.model import Model
 
 __all__ = [
@@ -84,7 +86,7 @@ JOINT_RANGE = (-math.pi / 4, 2 * math.pi / 3)
 CLAVEL_TOL = 1e-6
 
 
-class UnreachableError(ValueError):
+class UnreachableError(DynagenError, ValueError):
     """A platform point that at least one chain cannot reach.
 
     Attributes
@@ -106,7 +108,7 @@ class UnreachableError(ValueError):
         self.index, self.point, self.chains, self.shortfall, self.count = index, point, chains, shortfall, count
 
 
-class AssemblyError(ValueError):
+class AssemblyError(DynagenError, ValueError):
     """Joint angles for which the forearms cannot meet at one platform point (or Clavel's method fails)."""
 
     def __init__(self, message, index, q, shortfall, count):
@@ -114,7 +116,7 @@ class AssemblyError(ValueError):
         self.index, self.q, self.shortfall, self.count = index, q, shortfall, count
 
 
-class SingularConfigurationError(ValueError):
+class SingularConfigurationError(DynagenError, ValueError):
     """A configuration closer to a singularity than ``singular_tol``.
 
     Attributes
@@ -133,11 +135,11 @@ class SingularConfigurationError(ValueError):
         self.kind, self.index, self.measure, self.threshold = kind, index, measure, threshold
 
 
-class SingularityWarning(UserWarning):
+class SingularityWarning(DynagenWarning):
     """A configuration within ``warn_tol`` of a singularity (but above ``singular_tol``)."""
 
 
-class JointLimitError(ValueError):
+class JointLimitError(DynagenError, ValueError):
     """Joint angles (of a platform point, by the inverse kinematics) outside the robot's joint box.
 
     Attributes
@@ -173,8 +175,8 @@ _GRAM_RATIO = 1e4
 def _smallest_singular_value(A) -> np.ndarray:
     """Smallest singular value of each square matrix in ``A`` (..., n, n), to about 1e-12 relative or better.
 
-    The square root of the smallest eigenvalue of the Gram matrix ``A^T A``, which numpy computes several times
-    faster than the singular values of a batch of small matrices. Its error relative to ``sigma_min`` is about
+    The square root of the smallest eigenvalue of the Gram matrix ``A^T A``, which numpy computes faster than
+    the singular values of a batch of small matrices. Its error relative to ``sigma_min`` is about
     machine epsilon times ``cond(A)^2``, so matrices whose Gram eigenvalues are more than ``1e4`` apart (``cond``
     above 100) get the SVD itself: the result is within about 2e-12 of the SVD's everywhere (tested).
     """
