@@ -522,14 +522,18 @@ def _fmt(vals) -> str:
     return " ".join(_num(v) for v in vals)
 
 
+def _origin(el, what: str) -> tuple:
+    """``(xyz, rpy)`` of an element's ``<origin>`` (zeros where it or an attribute is missing)."""
+    origin = el.find("origin")
+    zero = (Fraction(0),) * 3
+    get = (lambda k: origin.get(k)) if origin is not None else (lambda k: None)
+    return (_fractions(get("xyz"), 3, f"{what} origin xyz", zero), _fractions(get("rpy"), 3, f"{what} origin rpy", zero))
+
+
 def _read_inertial(el, link: str) -> Inertial | None:
     if el is None:
         return None
-    origin = el.find("origin")
-    xyz = _fractions(origin.get("xyz") if origin is not None else None, 3, f"link {link!r} inertial origin xyz",
-                     (Fraction(0),) * 3)
-    rpy = _fractions(origin.get("rpy") if origin is not None else None, 3, f"link {link!r} inertial origin rpy",
-                     (Fraction(0),) * 3)
+    xyz, rpy = _origin(el, f"link {link!r} inertial")
     mass_el = el.find("mass")
     if mass_el is None or mass_el.get("value") is None:
         raise RobotDescriptionError(f"link {link!r}: <inertial> without <mass value=...>")
@@ -569,11 +573,7 @@ def _read_joint(el, source: str, locked: dict) -> Joint:
     parent, child = el.find("parent"), el.find("child")
     if parent is None or child is None or not parent.get("link") or not child.get("link"):
         raise RobotDescriptionError(f"joint {name!r}: needs <parent link=...> and <child link=...>")
-    origin = el.find("origin")
-    xyz = _fractions(origin.get("xyz") if origin is not None else None, 3, f"joint {name!r} origin xyz",
-                     (Fraction(0),) * 3)
-    rpy = _fractions(origin.get("rpy") if origin is not None else None, 3, f"joint {name!r} origin rpy",
-                     (Fraction(0),) * 3)
+    xyz, rpy = _origin(el, f"joint {name!r}")
     axis_el = el.find("axis")
     axis = _fractions(axis_el.get("xyz") if axis_el is not None else None, 3, f"joint {name!r} axis",
                       (Fraction(1), Fraction(0), Fraction(0)))

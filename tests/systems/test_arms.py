@@ -507,3 +507,18 @@ def test_reference_regressor_is_slotine_li_compatible(arm, rng):
         assert _rel(model.numpy.reference_regressor(q[k], v[k], vr, ar, P) @ pi, M @ ar + C @ vr + G) < 1e-10
         Yb = model.numpy.reference_base_regressor(q[k], v[k], vr, ar, P)
         assert _rel(Yb @ model.numpy.base_parameters(P), M @ ar + C @ vr + G) < 1e-10
+
+
+def test_angles_read_as_exact_are_reported_and_change_little(rng):
+    """The UR5 writes pi/2 as 1.57079632679: the report names each angle taken as exact, and Pinocchio on the URDF
+    as written (not snapped) differs from the generated model by what 4.9e-12 rad can do: < 1e-9 relative."""
+    report = (GENERATED / "ur5.md").read_text()
+    assert "shoulder_lift_joint pitch 1.57079632679 as pi/2" in report
+    assert "base_link-base_fixed_joint yaw -3.14159265359 as -pi" in report
+    model = Model("ur5")
+    pm = pin.buildModelFromXML(ARMS["ur5"]["urdf"])
+    pd = pm.createData()
+    q, v, a, _ = _states(model, rng, 20)
+    worst = max(_rel(model.numpy.inverse_dynamics(q[k], v[k], a[k], model.params), pin.rnea(pm, pd, q[k], v[k], a[k]))
+                for k in range(len(q)))
+    assert 0 < worst < 1e-9

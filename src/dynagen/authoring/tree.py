@@ -502,6 +502,9 @@ class TreeSystem(System):
                          f"{b.inertia[0]:.6g} | {lim} |")
         if self.tree.massless:
             lines += ["", f"Massless links (no inertial, or zero mass and inertia): {', '.join(self.tree.massless)}."]
+        if rbt.snapped:
+            lines += ["", "Read as exact (within 1e-9 of a multiple of pi/2, or of a basis vector): " + "; ".join(
+                f"{j} {what} {v!r} as {exact}" for j, what, v, exact in rbt.snapped) + "."]
         ext = []
         if self._armature is not None:
             ext.append("armature I_a q'' per joint")

@@ -153,12 +153,16 @@ class RigidBodyTree:
     frames : dict of str to Frame
         Every link's frame, by link name (the root's body index is -1).
     children : dict of int to list of int
+    snapped : list of (str, str, float, str)
+        ``(joint, what, value, taken as)``: the origin angles and axes read as exact multiples of pi/2 or basis
+        vectors (:data:`SNAP`), for the report.
     """
 
     tree: KinematicTree
     bodies: list
     frames: dict
     children: dict = field(default_factory=dict)
+    snapped: list = field(default_factory=list)
 
     @property
     def n(self) -> int:
@@ -223,7 +227,32 @@ def rigid_body_tree(tree: KinematicTree) -> RigidBodyTree:
                 walk(j.child, body, Rj, pj, Rjn, pjn)
 
     walk(tree.root, -1, sp.eye(3), (0, 0, 0), np.eye(3), np.zeros(3))
-    return RigidBodyTree(tree, bodies, frames, children)
+    return RigidBodyTree(tree, bodies, frames, children, _snapped(tree))
+
+
+def _multiple_of_half_pi(k: int) -> str:
+    """``k pi/2`` as one reads it: ``pi/2``, ``-pi``, ``3 pi/2``."""
+    if k % 2 == 0:
+        m = k // 2
+        return {0: "0", 1: "pi", -1: "-pi"}.get(m, f"{m} pi")
+    return {1: "pi/2", -1: "-pi/2"}.get(k, f"{k} pi/2")
+
+
+def _snapped(tree: KinematicTree) -> list:
+    """The angles and axes of ``tree`` that the derivation reads as exact, with what it reads them as."""
+    out = []
+    for j in tree.joints:
+        for what, a in zip(("roll", "pitch", "yaw"), j.rpy):
+            k = round(float(a) / (math.pi / 2))
+            if 0 < abs(float(a) - k * math.pi / 2) < SNAP:
+                out.append((j.name, what, float(a), _multiple_of_half_pi(k)))
+        if j.moving:
+            v = np.array([float(x) for x in j.axis])
+            u = v / np.linalg.norm(v)
+            for c in range(3):
+                if 0 < abs(abs(u[c]) - 1) < SNAP:
+                    out.append((j.name, "axis", float(v[c]), f"{'+' if u[c] > 0 else '-'}{'xyz'[c]}"))
+    return out
 
 
 # ---------------------------------------------------------------------- algebras
@@ -700,22 +729,25 @@ class Recursion:
             cols = [(alg.vector(F, f"yf{i + 1}_{c}", f"body {i + 1}, parameter {INERTIA_NAMES[c]}: force"),
                      alg.vector(N, f"yn{i + 1}_{c}", f"body {i + 1}, parameter {INERTIA_NAMES[c]}: moment"))
                     for c, (F, N) in enumerate(cols)]
-            # Body i's columns reach joint i and every joint above it, each wrench moved one frame at a time.
-            k = i
-            while True:
-                for c, (F, N) in enumerate(cols):
-                    Y[k][10 * i + c] = self.joint_force(k, F, N)
-                parent = self.rbt.bodies[k].parent
-                if parent < 0:
-                    break
-                R, p = self.rotation(k), self.position(k)
-                moved = []
-                for c, (F, N) in enumerate(cols):
-                    RF = _mv(R, F)
-                    moved.append((alg.vector(RF, f"yf{i + 1}_{c}_{parent + 1}", ""),
-                                  alg.vector(_add(_mv(R, N), _cross(p, RF)), f"yn{i + 1}_{c}_{parent + 1}", "")))
-                cols, k = moved, parent
+            self._columns_up(Y, i, cols, "y")
         return Y
+
+    def _columns_up(self, Y, i, cols, label):
+        """Body i's ten wrench columns into Y: at joint i and every joint above it, each moved one frame at a time."""
+        alg, k = self.alg, i
+        while True:
+            for c, (F, N) in enumerate(cols):
+                Y[k][10 * i + c] = self.joint_force(k, F, N)
+            parent = self.rbt.bodies[k].parent
+            if parent < 0:
+                return
+            R, p = self.rotation(k), self.position(k)
+            moved = []
+            for c, (F, N) in enumerate(cols):
+                RF = _mv(R, F)
+                moved.append((alg.vector(RF, f"{label}f{i + 1}_{c}_{parent + 1}", ""),
+                              alg.vector(_add(_mv(R, N), _cross(p, RF)), f"{label}n{i + 1}_{c}_{parent + 1}", "")))
+            cols, k = moved, parent
 
     def reference_regressor(self, dq, dqr, ddqr, gravity):
         """``Y_r`` with ``Y_r pi = M q_r'' + C(q, q') q_r' + G``, C from the Christoffel symbols of M.
@@ -800,20 +832,7 @@ class Recursion:
                 cols.append((alg.vector(F, f"rf{k + 1}_{c}", ""), alg.vector(N, f"rn{k + 1}_{c}", "")))
             cols_of[k] = cols
         for i in range(n):
-            cols, k = cols_of[i], i
-            while True:
-                for c, (F, N) in enumerate(cols):
-                    Y[k][10 * i + c] = self.joint_force(k, F, N)
-                parent = self.rbt.bodies[k].parent
-                if parent < 0:
-                    break
-                R, p = self.rotation(k), self.position(k)
-                moved = []
-                for c, (F, N) in enumerate(cols):
-                    RF = _mv(R, F)
-                    moved.append((alg.vector(RF, f"rf{i + 1}_{c}_{parent + 1}", ""),
-                                  alg.vector(_add(_mv(R, N), _cross(p, RF)), f"rn{i + 1}_{c}_{parent + 1}", "")))
-                cols, k = moved, parent
+            self._columns_up(Y, i, cols_of[i], "r")
         return Y
 
     # -------------------------------------------------------------- kinematics of frames
