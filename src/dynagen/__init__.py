@@ -20,9 +20,9 @@ It offers the public names (each module's ``__all__``, as ``from .<module> impor
 * :mod:`dynagen.trajectories`: :class:`Path` and its builders (``sinusoids``, ``circle``, ...);
 * :mod:`dynagen.metrics`: time averages of a run (``time_rms``, ``time_mean``).
 
-The authoring API, :class:`~dynagen.authoring.System` and :func:`~dynagen.authoring.derive`, is
-reachable as ``dg.System`` and ``dg.derive``; it imports sympy, so it is imported when first touched
-(and a star import leaves it out).
+The authoring API, :class:`~dynagen.authoring.System`, :class:`~dynagen.authoring.TreeSystem` (robot
+descriptions) and :func:`~dynagen.authoring.derive`, is reachable as ``dg.System``, ``dg.TreeSystem`` and
+``dg.derive``; it imports sympy, so it is imported when first touched (and a star import leaves it out).
 
 ``dynagen.simulate`` is the function, as after ``from .simulate import *``, whatever was imported first;
 the module of that name is ``importlib.import_module("dynagen.simulate")``.
@@ -51,7 +51,7 @@ __version__ = "0.1.0"
 _RUNTIME = ("errors", "model", "control", "simulate", "laws", "trajectories", "metrics")
 
 #: The authoring API's names: touching one imports :mod:`dynagen.authoring` and with it sympy.
-_AUTHORING = ("System", "derive")
+_AUTHORING = ("System", "TreeSystem", "derive")
 
 
 def _front_door() -> list:

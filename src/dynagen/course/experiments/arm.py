@@ -47,11 +47,13 @@ def _heavier_hand(arm: Arm, extra: float) -> Arm:
     return arm.with_params(**{n: arm.param(n) * (1 + extra) for n in names})
 
 
-def _common_knobs(period, duration):
-    return (Knob("radius", 0.1, "m", "radius of the hand's circle", positive=True),
-            Knob("period", period, "s", "time of one lap (rest to rest)", positive=True),
-            Knob("duration", duration, "s", "simulated time", positive=True),
-            Knob("hand_error", 0.2, "1", "the plant's last body is this fraction heavier than the model's"))
+def _common_knobs(period, duration, hand_error=True):
+    knobs = (Knob("radius", 0.1, "m", "radius of the hand's circle", positive=True),
+             Knob("period", period, "s", "time of one lap (rest to rest)", positive=True),
+             Knob("duration", duration, "s", "simulated time", positive=True))
+    if hand_error:
+        knobs += (Knob("hand_error", 0.2, "1", "the plant's last body is this fraction heavier than the model's"),)
+    return knobs
 
 
 @experiment("arm-panda-ct-circle", "Franka Panda (URDF, 7 DOF): computed torque along a circle of its hand",
@@ -168,8 +170,8 @@ def panda_adaptive(outdir: Path, settings) -> ExperimentResult:
 
 
 @experiment("arm-panda-montecarlo", "Franka Panda: Monte Carlo of computed torque with model errors (RODAS4 batch)",
-            knobs=_common_knobs(4.0, 4.0) + (
-                Knob("runs", 64, "", "plants drawn", positive=True),
+            knobs=_common_knobs(4.0, 4.0, hand_error=False) + (
+                Knob("runs", 32, "", "plants drawn", positive=True),
                 Knob("spread", 0.2, "1", "each body's parameters scaled by a factor uniform in 1 +- spread",
                      positive=True),
                 Knob("backend", "rodas", "", "batch backend (rtol 1e-6, atol 1e-9)", choices=BACKENDS)),
@@ -205,8 +207,7 @@ def panda_montecarlo(outdir: Path, settings) -> ExperimentResult:
         name, panda_montecarlo.__doc__.splitlines()[0],
         metrics={"runs": int(n_runs), "ok_runs": int(batch.ok.sum()), "median_rms_hand_error_m": float(np.median(rms)),
                  "p95_rms_hand_error_m": float(np.percentile(rms, 95)), "worst_rms_hand_error_m": float(rms.max()),
-                 "batch_backend": batch.backend, "wall_time_s": batch.info.get("wall_time", float("nan"))
-                 if isinstance(getattr(batch, "info", None), dict) else float("nan")},
+                 "batch_backend": batch.backend, "wall_time_s": float(batch.wall_time)},
         figures=[f1.name],
         headline=["median_rms_hand_error_m", "p95_rms_hand_error_m", "worst_rms_hand_error_m"],
         text=(f"The circle of `arm-panda-ct-circle`, computed torque on the nominal model (K_P = 400 I, K_D = 40 I). "

@@ -143,6 +143,13 @@ class Arm(Model):
                              f"{q0.shape}")
         posture = q0.copy() if posture is None else np.asarray(posture, float)
         frame = self._frame(frame)
+        # The same points from the same start give the same solutions (a path retimed, as a faster lap is):
+        # keyed on everything the solution depends on, the parameters included.
+        key = (frame, targets.tobytes(), targets.shape, q0.tobytes(), posture.tobytes(), tol, iterations, stride,
+               self.params.tobytes())
+        cache = self.__dict__.setdefault("_ik_cache", {})
+        if key in cache:
+            return cache[key].copy()
         n_t = len(targets)
         coarse = sorted(set(range(0, n_t, max(1, stride))) | {n_t - 1})
         q = q0.copy()
@@ -151,7 +158,11 @@ class Arm(Model):
             q = self._solve(targets[k][None], q[None], posture, frame, tol, iterations, first=k)[0]
             qc[i] = q
         guess = np.column_stack([np.interp(np.arange(n_t), coarse, qc[:, j]) for j in range(self.n)])
-        return self._solve(targets, guess, posture, frame, tol, iterations, first=0)
+        q = self._solve(targets, guess, posture, frame, tol, iterations, first=0)
+        if len(cache) >= 8:
+            cache.pop(next(iter(cache)))
+        cache[key] = q
+        return q.copy()
 
     def _solve(self, targets, q, posture, frame, tol, iterations, first):
         eye = np.eye(self.n)
