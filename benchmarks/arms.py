@@ -9,6 +9,7 @@ through the cheapest path it offers (Pinocchio's bound C++ functions; dynagen's
 from __future__ import annotations
 
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -26,11 +27,11 @@ ROBOTS = {"panda": (ARMS / "robots" / "panda.urdf", ("panda_finger_joint1", "pan
           "ur5": (ARMS / "robots" / "ur5.urdf", ())}
 
 _GROWTH_SCRIPT = '''
-from dynagen.authoring import System
+from dynagen.authoring import TreeSystem
 LOCK = {lock!r}
 
 def build():
-    s = System.from_urdf({urdf!r}, "panda{n}", locked=LOCK)
+    s = TreeSystem.from_urdf({urdf!r}, "panda{n}", locked=LOCK)
     s.dynamics()
     return s
 '''
@@ -47,8 +48,6 @@ def _pin_model(name):
 
 
 def _derive_seconds(script: Path, repeat: int) -> float:
-    import statistics
-
     times = []
     for _ in range(repeat):
         with tempfile.TemporaryDirectory() as tmp:
@@ -103,12 +102,13 @@ def register(section, per_call):
                      ("regressor", lambda: Yf(q, v, a), "pin.computeJointTorqueRegressor",
                       lambda: pin.computeJointTorqueRegressor(pm, pd, q, v, a))]
             for what, ours, ref_name, ref in pairs:
-                # Interleaved medians: each side measured twice, alternately, so a change of machine speed hits both.
-                t_ours = [per_call(ours)]
-                t_ref = [per_call(ref)]
-                t_ours.append(per_call(ours))
-                t_ref.append(per_call(ref))
-                to, tr = min(t_ours), min(t_ref)
+                # Interleaved: each side measured five times, alternately, so a change of machine speed (which moves
+                # single figures here by a third) hits both; the median of each side.
+                t_ours, t_ref = [], []
+                for _ in range(5):
+                    t_ours.append(per_call(ours, repeat=5))
+                    t_ref.append(per_call(ref, repeat=5))
+                to, tr = statistics.median(t_ours), statistics.median(t_ref)
                 rows.append((f"{name} ({n} DOF) compiled {what}", to, tr,
                              f"{ref_name} {tr * 1e6:.2f} µs: ratio {to / tr:.2f} (target: no slower than Pinocchio)"))
             X = rng.uniform(-1, 1, (100_000, 2 * n))

@@ -347,8 +347,8 @@ def _cmd_report(args) -> int:
 
 
 def main(argv=None) -> int:
-    from .backends.registry import backend
-    from .course.registry import backend_choices
+    # The backends' table, not the course's registry: `dynagen derive` must not import the experiments' machinery.
+    from .backends.registry import backend, backend_choices
 
     choices = backend_choices()
     ap = argparse.ArgumentParser(prog="dynagen", description="dynagen: derive systems, run experiments, report")

@@ -48,7 +48,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, fields
 
-__all__ = ["Backend", "BACKENDS", "DEFAULT", "DEFAULT_COMPILED", "backend", "backend_names", "one_of"]
+__all__ = ["Backend", "BACKENDS", "DEFAULT", "DEFAULT_COMPILED", "backend", "backend_names", "backend_choices",
+           "one_of"]
 
 
 @dataclass(frozen=True)
@@ -162,3 +163,13 @@ def one_of(names) -> str:
     """``'a', 'b' or 'c'``: the names quoted as a message lists the allowed values."""
     quoted = [repr(n) for n in names]
     return quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " or " + quoted[-1]
+
+
+def backend_choices() -> tuple:
+    """The backends an experiment's ``backend`` knob may name: the entries that run every experiment, batches
+    and error coordinates included. ``dynagen run --backend`` offers the same.
+
+    >>> backend_choices()
+    ('casadi', 'compiled', 'rodas')
+    """
+    return backend_names(batches=True, error_coordinates=True)

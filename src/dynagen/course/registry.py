@@ -21,23 +21,12 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..backends.registry import backend_names
+from ..backends.registry import backend_choices
 from ..errors import DynagenError
 
 __all__ = ["Experiment", "ExperimentResult", "Knob", "Settings", "SettingsError", "experiment", "sweep", "registry",
            "sweep_names", "sweep_spec", "MODULES", "BACKENDS", "backend_choices"]
 
-
-
-def backend_choices() -> tuple:
-    """The simulation backends an experiment's ``backend`` knob may name, read from the one table
-    (:data:`dynagen.backends.registry.BACKENDS`): the entries that run every experiment, batches and error
-    coordinates included. ``dynagen run --backend`` offers the same.
-
-    >>> backend_choices()
-    ('casadi', 'compiled', 'rodas')
-    """
-    return backend_names(batches=True, error_coordinates=True)
 
 
 #: :func:`backend_choices` when the experiments declare their knobs.

@@ -40,6 +40,25 @@ def hand_circle(arm: Arm, radius: float, period: float, center_offset=(0.0, 0.0,
                  f"rest to rest every {period} s", period)
 
 
+#: The three Panda experiments run in one worker (``dynagen run --jobs``): they load one model and, at the
+#: course's settings, solve the circle's inverse kinematics once.
+SHARES = "panda"
+
+
+def _reference(arm: Arm, radius: float, period: float, duration: float):
+    """The hand circle's joint reference; kept per arm (its parameters) and path, as the IK beneath it is."""
+    key = (arm.params.tobytes(), radius, period, duration)
+    cache = _REFERENCES
+    if key not in cache:
+        if len(cache) >= 4:
+            cache.pop(next(iter(cache)))
+        cache[key] = arm.cartesian_reference(hand_circle(arm, radius, period), duration, q0=READY, period=period)
+    return cache[key]
+
+
+_REFERENCES: dict = {}
+
+
 def _heavier_hand(arm: Arm, extra: float) -> Arm:
     """The arm whose last body (hand and fingers) weighs ``1 + extra`` times its nominal, inertia scaled alike."""
     b = "panda_link7"
@@ -61,14 +80,13 @@ def _common_knobs(period, duration, hand_error=True):
                 Knob("kp", 400.0, "1/s^2", "proportional gain K_P = kp I", positive=True),
                 Knob("kd", 40.0, "1/s", "derivative gain K_D = kd I", positive=True),
                 Knob("backend", "casadi", "", "simulation backend (rtol 1e-8, atol 1e-10)", choices=BACKENDS)),
-            model=Arm)
+            model=Arm, shares=SHARES)
 def panda_ct(outdir: Path, settings) -> ExperimentResult:
     """The hand's TCP along a 10 cm circle in 4 s by computed torque, inside the URDF's joint, speed and torque
     limits; the same circle in 1 s is refused, naming the limit it would break."""
     arm = settings.model(Arm("panda"))
     T, r, dur = settings["period"], settings["radius"], settings["duration"]
-    path = hand_circle(arm, r, T)
-    ref = arm.cartesian_reference(path, dur, q0=READY, period=T)
+    ref = _reference(arm, r, T, dur)
     plant = _heavier_hand(arm, settings["hand_error"])
     t = np.linspace(0.0, dur, int(round(dur / 0.005)) + 1)
     law = ComputedTorque(arm, ref, kp=settings["kp"], kd=settings["kd"])
@@ -120,13 +138,13 @@ def panda_ct(outdir: Path, settings) -> ExperimentResult:
                 Knob("lam", 10.0, "1/s", "Lambda = lam I", positive=True),
                 Knob("gamma", 2.0, "1", "adaptation gain Gamma = gamma I", positive=True),
                 Knob("backend", "casadi", "", "simulation backend (rtol 1e-8, atol 1e-10)", choices=BACKENDS)),
-            model=Arm)
+            model=Arm, shares=SHARES)
 def panda_adaptive(outdir: Path, settings) -> ExperimentResult:
     """Three laps of the hand's circle with the Slotine-Li law adapting the Panda's base parameters from the
     nominal ones: the tracking error of the last lap against the first."""
     arm = settings.model(Arm("panda"))
     T, r, dur = settings["period"], settings["radius"], settings["duration"]
-    ref = arm.cartesian_reference(hand_circle(arm, r, T), dur, q0=READY, period=T)
+    ref = _reference(arm, r, T, dur)
     plant = _heavier_hand(arm, settings["hand_error"])
     t = np.linspace(0.0, dur, int(round(dur / 0.01)) + 1)
     law = SlotineLi(arm, ref, kd=settings["kd"], lam=settings["lam"], gamma=settings["gamma"])
@@ -175,13 +193,13 @@ def panda_adaptive(outdir: Path, settings) -> ExperimentResult:
                 Knob("spread", 0.2, "1", "each body's parameters scaled by a factor uniform in 1 +- spread",
                      positive=True),
                 Knob("backend", "rodas", "", "batch backend (rtol 1e-6, atol 1e-9)", choices=BACKENDS)),
-            model=Arm)
+            model=Arm, shares=SHARES)
 def panda_montecarlo(outdir: Path, settings) -> ExperimentResult:
     """Computed torque on the nominal model, plants whose every body is scaled by a random factor: the spread of
     the hand's error along the circle, integrated as one RODAS4 batch."""
     arm = settings.model(Arm("panda"))
     T, r, dur = settings["period"], settings["radius"], settings["duration"]
-    ref = arm.cartesian_reference(hand_circle(arm, r, T), dur, q0=READY, period=T)
+    ref = _reference(arm, r, T, dur)
     t = np.linspace(0.0, dur, int(round(dur / 0.01)) + 1)
     law = ComputedTorque(arm, ref, kp=400.0, kd=40.0)
     n_runs, spread = settings["runs"], settings["spread"]
