@@ -472,6 +472,16 @@ def test_dynagen_derive_takes_a_urdf(tmp_path, rng):
     again = subprocess.run([sys.executable, "-m", "dynagen.cli", "derive", str(urdf), "--out", str(out)],
                            capture_output=True, text=True, check=True)
     assert "up to date" in again.stdout
+    # The URDF is the derivation's input: a changed mass makes the generated code stale, and Model refuses it.
+    urdf.write_text(_RPR.replace('<mass value="1.2"/>', '<mass value="1.3"/>'))
+    check = subprocess.run([sys.executable, "-m", "dynagen.cli", "derive", str(urdf), "--out", str(out), "--check"],
+                           capture_output=True, text=True)
+    assert check.returncode == 1 and "STALE" in check.stdout
+    from dynagen.codegen.manifest import StaleGeneratedCodeError
+
+    with pytest.raises(StaleGeneratedCodeError, match="stale"):
+        Model("rpr", path=out)
+    urdf.write_text(_RPR)
     # A URDF the recursion cannot take is refused without a traceback, naming the joint.
     bad = tmp_path / "bad.urdf"
     bad.write_text(_RPR.replace('type="prismatic"', 'type="planar"'))
