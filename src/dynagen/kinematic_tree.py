@@ -527,7 +527,8 @@ def _origin(el, what: str) -> tuple:
     origin = el.find("origin")
     zero = (Fraction(0),) * 3
     get = (lambda k: origin.get(k)) if origin is not None else (lambda k: None)
-    return (_fractions(get("xyz"), 3, f"{what} origin xyz", zero), _fractions(get("rpy"), 3, f"{what} origin rpy", zero))
+    return (_fractions(get("xyz"), 3, f"{what} origin xyz", zero),
+            _fractions(get("rpy"), 3, f"{what} origin rpy", zero))
 
 
 def _read_inertial(el, link: str) -> Inertial | None:

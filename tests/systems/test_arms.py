@@ -509,7 +509,8 @@ def test_reference_regressor_is_slotine_li_compatible(arm, rng):
         coriolis = pin.rnea(pm, pd, q[k], v[k], np.zeros(n)) - G
         assert _rel(C @ v[k], coriolis) < 1e-10
         assert _rel(C, pin.computeCoriolisMatrix(pm, pd, q[k], v[k])) < 1e-10
-        Mdot = (_full(pin.crba(pm, pd, q[k] + h * v[k]).copy()) - _full(pin.crba(pm, pd, q[k] - h * v[k]).copy())) / (2 * h)
+        Mdot = (_full(pin.crba(pm, pd, q[k] + h * v[k]).copy())
+                - _full(pin.crba(pm, pd, q[k] - h * v[k]).copy())) / (2 * h)
         N = Mdot - 2 * C
         assert np.abs(N + N.T).max() < 1e-7 * max(1.0, np.abs(Mdot).max())
         vr, ar = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)

@@ -363,8 +363,8 @@ class TreeSystem(System):
         self._add(FunctionSpec(f"jacobian_{fname}", (q, p),
                                (Output("J", sp.Matrix(J), f"geometric Jacobian of {link}: rows (v, omega) in the root "
                                                           "frame", "matrix"),),
-                               f"Geometric Jacobian of {link}: linear velocity of its origin and angular velocity, both "
-                               "in the root frame.", tuple(alg.steps)), fixed_shapes=False)
+                               f"Geometric Jacobian of {link}: linear velocity of its origin and angular velocity, "
+                               "both in the root frame.", tuple(alg.steps)), fixed_shapes=False)
 
     def _emit_output(self, link):
         x, p = self._x_arg(), self._p_arg()
@@ -418,8 +418,9 @@ class TreeSystem(System):
                                "Regressor Y(q, q', q'') with the joint forces = Y pi, built by the recursion.",
                                tuple(alg.steps)))
         self._add(FunctionSpec("dynamic_parameters", (p,),
-                               (Output("pi", sp.Matrix(pi_eff), "dynamic parameters pi: per body (m, mx, my, mz, Ixx, "
-                                                                "Ixy, Iyy, Ixz, Iyz, Izz), then armature and friction"),),
+                               (Output("pi", sp.Matrix(pi_eff), "dynamic parameters pi: per body (m, mx, my, mz, "
+                                                                "Ixx, Ixy, Iyy, Ixz, Iyz, Izz), then armature and "
+                                                                "friction"),),
                                "The dynamic parameters pi of the regressor, read from the parameter vector."))
         self.constant("REGRESSOR_COLUMNS", tuple(s.name for s in cols))
         self._tree_cache["regressor_cols"] = cols

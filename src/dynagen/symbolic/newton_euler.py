@@ -814,7 +814,8 @@ class Recursion:
                 h = [hx, hy, hz]
 
                 def inertia(om, lin):  # I (om, lin) = (I_O om + h x lin, m lin - h x om)
-                    return (_add(_inertia_times(I, om), _cross(h, lin)), _add(_scale(m, lin), _scale(-1, _cross(h, om))))
+                    return (_add(_inertia_times(I, om), _cross(h, lin)),
+                            _add(_scale(m, lin), _scale(-1, _cross(h, om))))
 
                 def fcross(om, lin, n_, f_):  # (om, lin) x* (n, f) = (om x n + lin x f, om x f)
                     return _add(_cross(om, n_), _cross(lin, f_)), _cross(om, f_)

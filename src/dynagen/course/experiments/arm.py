@@ -219,7 +219,8 @@ def panda_montecarlo(outdir: Path, settings) -> ExperimentResult:
     rms = np.array([time_rms(t, e) for e in err])
     name = "arm-panda-montecarlo"
     f1 = plots.time_series(outdir / f"{name}.png", t, {
-        "hand error [mm]": {"median over the runs": 1e3 * np.median(err, axis=0), "largest over the runs": 1e3 * err.max(axis=0)},
+        "hand error [mm]": {"median over the runs": 1e3 * np.median(err, axis=0),
+                            "largest over the runs": 1e3 * err.max(axis=0)},
     }, title=f"Panda, computed torque, {n_runs} plants within +-{100 * spread:.0f} %")
     return ExperimentResult(
         name, panda_montecarlo.__doc__.splitlines()[0],
