@@ -233,26 +233,46 @@ class TreeSystem(System):
         """The ten parameters of each body as the dynamics uses them (payloads included)."""
         return self._payload_terms
 
+    def _joint_terms(self, acc, vel, dq, tanh=sp.tanh, speed=None):
+        """The declared joint terms, in the order of their parameters: ``[(parameters, values)]`` with the
+        armature's values ``acc``, the viscous friction's ``vel`` and the Coulomb friction's ``tanh(dq / v_s)``.
+
+        One place for what multiplies each coefficient: the forces, the regressor's columns (``acc, vel``
+        the accelerations and speeds, or the reference ones) and the float regressor of the base parameters.
+        """
+        speed = self._coulomb_speed if speed is None else speed
+        out = []
+        for params, values in ((self._armature, lambda: acc), (self._viscous, lambda: vel),
+                               (self._coulomb, lambda: [tanh(v / speed) for v in dq])):
+            if params is not None:
+                out.append((params, values()))
+        return out
+
     def _joint_extras(self, dq, ddq):
         """Armature and friction forces per joint."""
         out = [sp.Integer(0)] * self.rbt.n
-        for k in range(self.rbt.n):
-            if self._armature is not None:
-                out[k] += self._armature[k] * ddq[k]
-            if self._viscous is not None:
-                out[k] += self._viscous[k] * dq[k]
-            if self._coulomb is not None and dq[k] != 0:
-                out[k] += self._coulomb[k] * sp.tanh(dq[k] / self._coulomb_speed)
+        for params, values in self._joint_terms(ddq, dq, dq):
+            out = [o + c * v for o, c, v in zip(out, params, values)]
         return out
+
+    def _joint_columns(self, acc, vel, dq):
+        """The regressor's columns of the joint terms, each (n,) with one non-zero entry."""
+        n = self.rbt.n
+        cols = []
+        for _, values in self._joint_terms(acc, vel, dq):
+            for k in range(n):
+                col = [sp.Integer(0)] * n
+                col[k] = values[k]
+                cols.append(col)
+        return cols
 
     def _mass_steps(self):
         alg = Symbolic(self._taken())
-        rec = Recursion(self.rbt, alg, self.q)
-        M = rec.mass_matrix(self._effective())
+        M = Recursion(self.rbt, alg, self.q).mass_matrix(self._effective())
         if self._armature is not None:
             for k in range(self.rbt.n):
                 M[k][k] = M[k][k] + self._armature[k]
-        return alg, rec, M
+        return alg, M
 
     def dynamics(self):
         """Derive and emit M, C, G, B, the forward and inverse dynamics and the energy by Newton-Euler.
@@ -274,7 +294,7 @@ class TreeSystem(System):
         P = self._effective()
 
         # mass matrix
-        alg, rec, M = self._mass_steps()
+        alg, M = self._mass_steps()
         self._add(FunctionSpec("mass_matrix", (q, p), (Output("M", sp.Matrix(M), "inertia matrix M(q)"),),
                                "Inertia matrix M(q) by the recursion: column j from a unit acceleration of joint "
                                "j at rest.", tuple(alg.steps)))
@@ -401,16 +421,8 @@ class TreeSystem(System):
         alg = Symbolic(self._taken())
         Y = Recursion(self.rbt, alg, self.q).regressor(self.speeds, self.accelerations, self.g)
         cols = [s for b in self.body_params for s in b]
-        extra_cols = []
-        for group, what in ((self._armature, "ddq"), (self._viscous, "dq"), (self._coulomb, "coulomb")):
-            if group is None:
-                continue
-            for k, s in enumerate(group):
-                col = [sp.Integer(0)] * n
-                col[k] = (self.accelerations[k] if what == "ddq" else self.speeds[k] if what == "dq"
-                          else sp.tanh(self.speeds[k] / self._coulomb_speed))
-                extra_cols.append(col)
-                cols.append(s)
+        cols += [c for params, _ in self._joint_terms(self.accelerations, self.speeds, self.speeds) for c in params]
+        extra_cols = self._joint_columns(self.accelerations, self.speeds, self.speeds)
         Ym = sp.Matrix(n, len(cols), lambda i, j: Y[i][j] if j < 10 * n else extra_cols[j - 10 * n][i])
         pi_eff = [e for b in self._effective() for e in b] + cols[10 * n:]
         self._add(FunctionSpec("regressor", (q, dq, ddq, p),
@@ -468,15 +480,9 @@ class TreeSystem(System):
                              "reference accelerations q_r''")
         alg = Symbolic(self._taken())
         Y = Recursion(self.rbt, alg, self.q).reference_regressor(self.speeds, dqr, ddqr, self.g)
-        extra = []
-        for group, what in ((self._armature, "ddq"), (self._viscous, "dq"), (self._coulomb, "coulomb")):
-            if group is None:
-                continue
-            for k in range(n):
-                col = [sp.Integer(0)] * n
-                col[k] = (ddqr[k] if what == "ddq" else dqr[k] if what == "dq"
-                          else sp.tanh(self.speeds[k] / self._coulomb_speed))
-                extra.append(col)
+        # Friction at the reference speed for the viscous part (linear: the adaptation cancels it exactly),
+        # Coulomb's at the measured speed.
+        extra = self._joint_columns(ddqr, dqr, self.speeds)
         Ym = sp.Matrix(n, ncols, lambda i, j: Y[i][j] if j < 10 * n else extra[j - 10 * n][i])
         args = (self._q.argument(), self._dq.argument(), self.argument("dqr"), self.argument("ddqr"), self._p_arg())
         self._add(FunctionSpec("reference_regressor", args, (Output("Y", Ym, "reference regressor, columns in the "
@@ -590,14 +596,10 @@ def _try_order(system: TreeSystem) -> list:
 def _numeric_regressor(system: TreeSystem, q, dq, ddq, g) -> np.ndarray:
     rec = Recursion(system.rbt, Numeric(), q)
     Y = np.array(rec.regressor(dq, ddq, g), dtype=float)
-    cols = [Y]
-    n = system.rbt.n
-    for group, kind in ((system._armature, "ddq"), (system._viscous, "dq"), (system._coulomb, "c")):
-        if group is None:
-            continue
-        v = ddq if kind == "ddq" else dq if kind == "dq" else np.tanh(np.asarray(dq) / float(system._coulomb_speed))
-        cols.append(np.diag(np.asarray(v, dtype=float)))
-    return np.hstack(cols) if len(cols) > 1 else Y
+    speed = None if system._coulomb_speed is None else float(system._coulomb_speed)
+    cols = [Y] + [np.diag(np.asarray(values, dtype=float))
+                  for _, values in system._joint_terms(ddq, dq, dq, tanh=np.tanh, speed=speed)]
+    return np.hstack(cols)
 
 
 def _draw(system, rng, count):

@@ -272,6 +272,7 @@ class Symbolic:
         self.taken = set(taken)
         self.zero = sp.Integer(0)
         self.one = sp.Integer(1)
+        self.half = sp.Rational(1, 2)
 
     def const(self, v):
         return sp.sympify(v)
@@ -279,6 +280,8 @@ class Symbolic:
     sin = staticmethod(sp.sin)
     cos = staticmethod(sp.cos)
     tanh = staticmethod(sp.tanh)
+    # Multiplied out, a rotation's entries show their structural zeros (the axis a basis vector, say).
+    expand = staticmethod(sp.expand)
 
     @staticmethod
     def trivial(e) -> bool:
@@ -305,20 +308,9 @@ class Symbolic:
 
     def vector(self, es, label: str, comment: str = ""):
         """Name the entries of a vector in one step (one CSE scope): ``label_x``, ``label_y``, ..."""
-        es = [sp.sympify(e) for e in es]
-        out, targets, exprs = [], [], []
-        suffixes = "xyz" if len(es) == 3 else [str(k) for k in range(len(es))]
-        for e, c in zip(es, suffixes):
-            if self.trivial(e):
-                out.append(e)
-            else:
-                s = self._fresh(f"{label}_{c}" if len(es) > 1 else label)
-                targets.append(s)
-                exprs.append(e)
-                out.append(s)
-        if targets:
-            self.steps.append(Assign(tuple(targets), tuple(exprs), comment))
-        return out
+        es = list(es)
+        suffixes = ["_x", "_y", "_z"] if len(es) == 3 else [f"_{k}" for k in range(len(es))] if len(es) > 1 else [""]
+        return self.vector_flat(es, label, suffixes, comment)
 
     def matrix(self, rows, label: str, comment: str = ""):
         flat = [e for r in rows for e in r]
@@ -328,6 +320,7 @@ class Symbolic:
         return [named[i * c:(i + 1) * c] for i in range(len(rows))]
 
     def vector_flat(self, es, label, suffixes, comment=""):
+        """Name the non-trivial entries of ``es`` ``label + suffix`` in one step."""
         out, targets, exprs = [], [], []
         for e, c in zip(es, suffixes):
             e = sp.sympify(e)
@@ -348,6 +341,7 @@ class Numeric:
 
     zero = 0.0
     one = 1.0
+    half = 0.5
 
     def __init__(self):
         self.steps = []
@@ -361,6 +355,10 @@ class Numeric:
     tanh = staticmethod(math.tanh)
 
     @staticmethod
+    def expand(e):
+        return e
+
+    @staticmethod
     def name(e, label):
         return e
 
@@ -371,6 +369,10 @@ class Numeric:
     @staticmethod
     def matrix(rows, label, comment=""):
         return [list(r) for r in rows]
+
+    @staticmethod
+    def vector_flat(es, label, suffixes, comment=""):
+        return list(es)
 
 
 # ---------------------------------------------------------------------- 3-vector arithmetic
@@ -398,10 +400,6 @@ def _add(*vs):
 
 def _scale(s, v):
     return [s * v[0], s * v[1], s * v[2]]
-
-
-def _is_zero(v) -> bool:
-    return all((e == 0) is True or e == 0 for e in v)
 
 
 def _inertia_times(I, w):
@@ -445,11 +443,8 @@ class Recursion:
             K = [[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]]
             K2 = [[sum(K[i][m] * K[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
             Rq = [[(1 if i == j else 0) + s * K[i][j] + (1 - c) * K2[i][j] for j in range(3)] for i in range(3)]
-            if isinstance(alg, Symbolic):
-                Rq = [[sp.expand(e) for e in r] for r in Rq]
-            R = [[sum(R0[i][m] * Rq[m][j] for m in range(3)) for j in range(3)] for i in range(3)]
-            if isinstance(alg, Symbolic):
-                R = [[sp.expand(e) for e in r] for r in R]
+            Rq = [[alg.expand(e) for e in r] for r in Rq]
+            R = [[alg.expand(sum(R0[i][m] * Rq[m][j] for m in range(3))) for j in range(3)] for i in range(3)]
             R = alg.matrix(R, f"R{k + 1}_", f"rotation of body {k + 1} in its parent")
         else:
             R = R0
@@ -624,7 +619,6 @@ class Recursion:
         vectors are (angular, linear) pairs of 3-vectors, a body's inertia ``[[I_O, S(h)], [-S(h), m 1]]``.
         """
         alg, z, n = self.alg, self.alg.zero, self.rbt.n
-        half = sp.Rational(1, 2) if isinstance(alg, Symbolic) else 0.5
         vel, cvec, IA, pA, S = {}, {}, {}, {}, {}
         for k in range(n):
             b = self.rbt.bodies[k]
@@ -637,7 +631,6 @@ class Recursion:
             else:
                 wp, vp = vel[b.parent]
                 w, v = _mtv(R, wp), _mtv(R, _add(vp, _cross(wp, p)))
-            c = ([z] * 3, [z] * 3)
             sw, sv = _scale(dq[k], s[0]), _scale(dq[k], s[1])
             c = (_cross(w, sw), _add(_cross(w, sv), _cross(v, sw)))
             w, v = _add(w, sw), _add(v, sv)
@@ -826,10 +819,8 @@ class Recursion:
                 n_x, f_x = inertia(xw, xv)
                 n1, f1 = fcross(w, v, n_r, f_r)
                 n3, f3 = fcross(wr, vr, n_v, f_v)
-                N = _add(n_a, _scale(sp.Rational(1, 2) if isinstance(alg, Symbolic) else 0.5,
-                                     _add(n1, _scale(-1, n_x), n3)))
-                F = _add(f_a, _scale(sp.Rational(1, 2) if isinstance(alg, Symbolic) else 0.5,
-                                     _add(f1, _scale(-1, f_x), f3)))
+                N = _add(n_a, _scale(alg.half, _add(n1, _scale(-1, n_x), n3)))
+                F = _add(f_a, _scale(alg.half, _add(f1, _scale(-1, f_x), f3)))
                 cols.append((alg.vector(F, f"rf{k + 1}_{c}", ""), alg.vector(N, f"rn{k + 1}_{c}", "")))
             cols_of[k] = cols
         for i in range(n):
@@ -969,8 +960,7 @@ def derivative_of(expr, d: dict):
 def _sym6(alg, M, label, comment=""):
     """Name the upper triangle of a symmetric 6x6 and mirror it."""
     idx = [(r, c) for r in range(6) for c in range(r, 6)]
-    named = alg.vector_flat([M[r][c] for r, c in idx], label, [f"{r}{c}" for r, c in idx], comment) \
-        if hasattr(alg, "vector_flat") else [M[r][c] for r, c in idx]
+    named = alg.vector_flat([M[r][c] for r, c in idx], label, [f"{r}{c}" for r, c in idx], comment)
     out = [[None] * 6 for _ in range(6)]
     for (r, c), e in zip(idx, named):
         out[r][c] = out[c][r] = e
@@ -1001,9 +991,7 @@ def _congruence(alg, I, R, p, label):
     A2 = _mm(_mm(R, A), Rt)
     B2 = _mm(_mm(R, B), Rt)
     C2 = _mm(_mm(R, C), Rt)
-    A2 = alg.matrix(A2, f"{label}A", "") if not isinstance(alg, Numeric) else A2
-    B2 = alg.matrix(B2, f"{label}B", "") if not isinstance(alg, Numeric) else B2
-    C2 = alg.matrix(C2, f"{label}C", "") if not isinstance(alg, Numeric) else C2
+    A2, B2, C2 = (alg.matrix(M, f"{label}{b}", "") for M, b in ((A2, "A"), (B2, "B"), (C2, "C")))
     S = [[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]]
     SC = _mm(S, C2)
     TR = [[B2[i][j] + SC[i][j] for j in range(3)] for i in range(3)]
